@@ -8,7 +8,8 @@ The metric functions take rotations (3, 3), translations in **mm** and model poi
 - ``te``: ‖t_e − t_g‖.
 - ``re``: angle of ``R_e R_gᵀ`` in degrees.
 - ``add``: mean over points of ‖(R_e x + t_e) − (R_g x + t_g)‖ (Hinterstoisser et al. 2012).
-- ``adi`` (ADD-S): mean over estimated points of the distance to the closest GT-posed point.
+- ``adi`` (ADD-S): mean over GT-posed points of the distance to the closest estimated point (as
+  ``bop_toolkit_lib.pose_error.adi``: the KD-tree holds the estimated points, GT points query it).
 - ``mssd``: min over symmetries S of max over points of ‖(R_e x + t_e) − (R_g S x + t_g)‖.
 - ``mspd``: min over symmetries of max over points of the 2D distance of their projections with K.
 
@@ -71,19 +72,29 @@ def add(R_est, t_est_mm, R_gt, t_gt_mm, pts_mm: np.ndarray) -> float:
     return float(np.linalg.norm(d, axis=1).mean())
 
 
-def adi(R_est, t_est_mm, R_gt, t_gt_mm, pts_mm: np.ndarray, *, tree_gt=None) -> float:
-    """Average Distance of model points to the closest GT-posed point (ADD-S, mm).
+def adi(
+    R_est: np.ndarray,
+    t_est_mm: np.ndarray,
+    R_gt: np.ndarray,
+    t_gt_mm: np.ndarray,
+    pts_mm: np.ndarray,
+    *,
+    tree_model: cKDTree | None = None,
+) -> float:
+    """ADD-S (mm): mean over the GT-posed points of the distance to the closest estimated point.
 
-    ``tree_gt`` may be a prebuilt ``cKDTree`` of the model points in the model frame (it is queried
-    with the estimated points mapped into the GT-posed model frame, which is equivalent).
+    The direction is BOP's (GT points query the estimated ones). ``tree_model`` may be a prebuilt
+    ``cKDTree`` of the model points in the model frame: the GT points are mapped into the
+    estimated model frame and query it, which gives the same distances (a rigid map preserves
+    them) without building a tree per estimate.
     """
     pts_mm = np.asarray(pts_mm, float)
-    if tree_gt is None:
-        tree_gt = cKDTree(pts_mm)
-    # Map estimated points into the GT object's frame: x' = R_gᵀ (R_e x + t_e − t_g).
-    R_rel = np.asarray(R_gt, float).T @ np.asarray(R_est, float)
-    t_rel = np.asarray(R_gt, float).T @ (np.ravel(t_est_mm) - np.ravel(t_gt_mm))
-    d, _ = tree_gt.query(pts_mm @ R_rel.T + t_rel, k=1)
+    if tree_model is None:
+        tree_model = cKDTree(pts_mm)
+    # GT-posed points in the estimated object's frame: x' = R_eᵀ (R_g x + t_g − t_e).
+    R_rel = np.asarray(R_est, float).T @ np.asarray(R_gt, float)
+    t_rel = np.asarray(R_est, float).T @ (np.ravel(t_gt_mm) - np.ravel(t_est_mm))
+    d, _ = tree_model.query(pts_mm @ R_rel.T + t_rel, k=1)
     return float(np.mean(d))
 
 
@@ -207,7 +218,7 @@ def compute_pose_errors(
         te_mm=te(te_mm, tg_mm),
         re_deg=re(Re, Rg),
         add_mm=add(Re, te_mm, Rg, tg_mm, pts),
-        adi_mm=adi(Re, te_mm, Rg, tg_mm, pts, tree_gt=context.tree),
+        adi_mm=adi(Re, te_mm, Rg, tg_mm, pts, tree_model=context.tree),
         mssd_mm=_mssd_on(Re, te_mm, Rg, tg_mm, pts[context.hull_idx], context.syms_mm),
         mspd_px=mspd(Re, te_mm, Rg, tg_mm, K, pts, context.syms_mm, subset=context.hull_idx),
     )

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from scipy.spatial import cKDTree
 
 from graspbench_core import transforms as tf
 from graspbench_core.cli import main
@@ -136,17 +137,16 @@ def test_fast_mssd_mspd_equal_brute_force(ycbv_dataset, T_c2o_gt, obj_id: int) -
         est = ctx.pts_mm @ args[0].T + args[1]
         gt = ctx.pts_mm @ args[2].T + args[3]
         assert add(*args, ctx.pts_mm) == pytest.approx(np.linalg.norm(est - gt, axis=1).mean())
-        d_min = np.sqrt(((est[:500, None, :] - gt[None]) ** 2).sum(-1)).min(axis=1)
-        assert adi(*args, ctx.pts_mm[:500]) <= add(*args, ctx.pts_mm[:500]) + 1e-9
-        assert adi(*args, ctx.pts_mm, tree_gt=ctx.tree) == pytest.approx(
-            np.mean(np.concatenate([d_min, _adi_rest(est[500:], gt)])), rel=1e-9
+        # ADI as BOP computes it: every GT-posed point to its nearest estimated point, by brute
+        # force on a subset, and with BOP's own KD-tree on the estimated points for all points.
+        sub = ctx.pts_mm[:500]
+        est_sub, gt_sub = sub @ args[0].T + args[1], sub @ args[2].T + args[3]
+        d_min = np.sqrt(((gt_sub[:, None, :] - est_sub[None]) ** 2).sum(-1)).min(axis=1)
+        assert adi(*args, sub) == pytest.approx(d_min.mean(), rel=1e-12)
+        assert adi(*args, sub) <= add(*args, sub) + 1e-9
+        assert adi(*args, ctx.pts_mm, tree_model=ctx.tree) == pytest.approx(
+            cKDTree(est).query(gt)[0].mean(), rel=1e-9
         )
-
-
-def _adi_rest(est: np.ndarray, gt: np.ndarray) -> np.ndarray:
-    from scipy.spatial import cKDTree
-
-    return cKDTree(gt).query(est)[0]
 
 
 def test_cli_on_the_real_slice(tmp_path: Path, ycbv_dir: Path, shared_data: Path, capsys) -> None:
