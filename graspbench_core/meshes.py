@@ -73,17 +73,25 @@ def mesh_diameter(vertices: np.ndarray) -> float:
     return float(pdist(hull_v).max())
 
 
+def _volume_m3(mesh: trimesh.Trimesh) -> float:
+    if not len(mesh.faces):
+        return 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):  # open or flat meshes: no warning
+        volume = float(mesh.volume)
+    return volume if np.isfinite(volume) else 0.0
+
+
 def check_mesh(mesh: trimesh.Trimesh) -> MeshReport:
     """Report watertightness, degenerate faces and size of ``mesh`` (no repair)."""
     areas = mesh.area_faces if len(mesh.faces) else np.zeros(0)
     scale = float(np.max(mesh.extents)) if len(mesh.vertices) else 0.0
-    degenerate = int(np.count_nonzero(areas <= (scale * 1e-7) ** 2))
+    degenerate = int(np.count_nonzero(areas <= (scale * tol.degenerate_face_rel) ** 2))
     return MeshReport(
         watertight=bool(mesh.is_watertight),
         n_vertices=len(mesh.vertices),
         n_faces=len(mesh.faces),
         n_degenerate_faces=degenerate,
-        volume_m3=float(mesh.volume) if len(mesh.faces) else 0.0,
+        volume_m3=_volume_m3(mesh),
         extents_m=tuple(float(x) for x in mesh.extents) if len(mesh.vertices) else (0.0, 0.0, 0.0),
     )
 
@@ -149,8 +157,8 @@ def load_object_mesh(
     scale = 1e-3 if file_units == "mm" else 1.0
     mesh.apply_scale(scale)
     report = check_mesh(mesh)
-    if report.problems():
-        log.warning("%s: %s", path, "; ".join(report.problems()))
+    if report.problems():  # the sampler warns where it matters; pose errors do not care
+        log.info("%s: %s", path, "; ".join(report.problems()))
     return mesh
 
 

@@ -260,7 +260,7 @@ def _face_geometry(mesh: trimesh.Trimesh) -> tuple[NDArray, NDArray, NDArray, ND
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norm = np.linalg.norm(cross, axis=1)
     scale = float(np.max(mesh.extents)) if len(mesh.vertices) else 0.0
-    good = norm > 2.0 * (scale * 1e-7) ** 2
+    good = norm > 2.0 * (scale * tol.degenerate_face_rel) ** 2
     normals = np.zeros_like(cross)
     normals[good] = cross[good] / norm[good, None]
     areas = np.where(good, 0.5 * norm, 0.0)

@@ -29,8 +29,9 @@ class Tolerances:
     continuous_symmetry_step_deg: float = 1.0
     """Angular step used to sample continuous symmetry axes for MSSD / MSPD (degrees)."""
 
-    pose_match_max_te_mm: float = float("inf")
-    """Estimates are matched to GT instances by nearest translation without a cap by default."""
+    degenerate_face_rel: float = 1e-7
+    """A mesh face is degenerate when its area is below ``(degenerate_face_rel * L)²``, ``L`` the
+    mesh's largest bounding-box extent (scale-free)."""
 
     contact_distance_m: float = 1e-3
     """Closest-point distance below which two bodies are counted as touching (metres)."""

@@ -17,6 +17,7 @@ from graspbench_core.bop import (
     Estimate,
     GtEntry,
     GtInfoEntry,
+    check_dataset,
     match_estimates,
     parse_results_name,
     read_models_info,
@@ -384,3 +385,125 @@ def test_derived_world_is_a_support_plane(ycbv_dir: Path, ycbv_dataset, ycbv_ins
     again = BopDataset(ycbv_dir).instances(scene_ids=[48, 49])
     for a, b in zip(instances[: len(again)], again, strict=True):
         np.testing.assert_array_equal(a.T_w2c, b.T_w2c)
+
+
+# ---------------------------------------------------------- writers check, whole-dataset check
+
+
+def test_writers_refuse_what_the_readers_would_refuse(tmp_path: Path) -> None:
+    """A writer checks its data with the reader's checks first and writes nothing when bad."""
+    K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
+    T_nan, T_shear = np.eye(4), np.eye(4)
+    T_nan[0, 3] = np.nan
+    T_shear[0, 1] = 0.2
+    cases = [
+        (write_scene_gt, {1: [GtEntry(1, T_nan)]}, r"image 1 instance 0 t: contains NaN"),
+        (write_scene_gt, {1: [GtEntry(1, T_shear)]}, r"image 1 instance 0 R: rotation is not"),
+        (
+            write_scene_gt,
+            {1: [GtEntry(0, np.eye(4))]},
+            r"image 1 instance 0 obj_id: expected a positive integer",
+        ),
+        (write_scene_camera, {2: CameraEntry(K, 1.0, T_shear)}, r"image 2 cam_\*_w2c R"),
+        (write_scene_camera, {2: CameraEntry(K * np.nan, 1.0)}, r"image 2 cam_K: contains NaN"),
+        (
+            write_scene_gt_info,
+            {1: [GtInfoEntry((0, 0, 1, 1), (0, 0, 1, 1), 1, 1, 1, 1.5)]},
+            r"image 1 instance 0 visib_fract: expected a value in \[0, 1\]",
+        ),
+    ]
+    for i, (writer, data, message) in enumerate(cases):
+        path = tmp_path / f"f{i}.json"
+        with pytest.raises(ValueError, match=rf"f{i}.json \(writing\) {message}"):
+            writer(path, data)
+        assert not path.exists()
+    bad = [Estimate(48, 1, 2, 0.9, T_shear, 0.1), Estimate(48, 1, 2, float("inf"), np.eye(4), 0.1)]
+    for i, e in enumerate(bad):
+        path = tmp_path / f"m{i}_ycbv-test.csv"
+        with pytest.raises(ValueError, match=r"\(writing\) estimate 0: (R: rotation|score must)"):
+            write_results(path, [e])
+        assert not path.exists()
+
+
+def test_results_header_is_optional_as_in_bop(tmp_path: Path) -> None:
+    row = f"48,1,2,0.9,{R_ID},1 2 3,0.1\n"
+    with_header = read_results(_write(tmp_path, HEADER + row, "a_ycbv-test.csv"))
+    without = read_results(_write(tmp_path, row, "b_ycbv-test.csv"))
+    assert [e.key_tuple for e in without] == [e.key_tuple for e in with_header] == [(48, 1, 2)]
+    assert without[0].line == 1 and with_header[0].line == 2
+    p = tmp_path / "c_ycbv-test.csv"
+    p.write_bytes(b"scene_id,im_id\xff\n")
+    with pytest.raises(ValueError, match=r"c_ycbv-test.csv: not UTF-8 text"):
+        read_results(p)
+
+
+def test_real_scene_gt_info_is_parallel_to_scene_gt(ycbv_dir: Path) -> None:
+    for scene in sorted((ycbv_dir / "test").iterdir()):
+        gt, info = (
+            read_scene_gt(scene / "scene_gt.json"),
+            read_scene_gt_info(scene / "scene_gt_info.json"),
+        )
+        assert sorted(gt) == sorted(info)
+        for im_id, entries in gt.items():
+            assert len(info[im_id]) == len(entries)
+            for e in info[im_id]:
+                assert 0.0 <= e.visib_fract <= 1.0 and e.px_count_visib <= e.px_count_all
+                assert e.bbox_obj[2] > 0 and e.bbox_obj[3] > 0
+
+
+def test_check_dataset_on_the_real_slice(ycbv_dir: Path, shared_data: Path) -> None:
+    results = sorted((shared_data / "pose_results").glob("*.csv"))
+    report = check_dataset(ycbv_dir, results=results)
+    assert report.ok, report.problems
+    assert (report.n_objects, report.n_scenes, report.n_instances) == (21, 12, 55)
+    assert report.n_estimates == sum(len(read_results(p)) for p in results)
+
+
+def test_check_dataset_lists_every_problem(ycbv_dir: Path, tmp_path: Path) -> None:
+    root = _mini_dataset(ycbv_dir, tmp_path)
+    scene = root / "test" / "000001"
+    gt = {1: [GtEntry(2, np.eye(4)), GtEntry(5, np.eye(4))], 99: [GtEntry(14, np.eye(4))]}
+    write_scene_gt(scene / "scene_gt.json", gt)
+    write_scene_gt_info(
+        scene / "scene_gt_info.json", {1: [GtInfoEntry((0, 0, 1, 1), (0, 0, 1, 1), 1, 1, 1, 1.0)]}
+    )
+    (scene.parent / "000002").mkdir()
+    (scene.parent / "000002" / "scene_camera.json").write_text("{")
+    (root / "models" / "obj_000014.ply").unlink()
+    bad_csv = _write(tmp_path, HEADER + f"48,1,2,0.9,{R_ID},1 2,0.1\n", "m_ycbv-train.csv")
+    report = check_dataset(root, results=[bad_csv, tmp_path / "results.csv"])
+    text = "\n".join(report.problems)
+    assert not report.ok and len(report.problems) == 9, text
+    for fragment in (
+        "no model file obj_000014.ply",
+        "image 1 instance 1: object id 5 has no models_info entry (has [2, 14])",
+        "scene_camera.json: no entry for image 99",
+        "scene_gt_info.json image 1: 1 entries, but scene_gt.json has 2 instances",
+        "scene_gt_info.json image 99: 0 entries",
+        "000002/scene_camera.json: malformed JSON",
+        "m_ycbv-train.csv: results of split 'train', not 'test'",
+        "m_ycbv-train.csv line 2: t must have 3 space-separated numbers, got 2",
+        "results.csv: results file name must follow",
+    ):
+        assert fragment in text, (fragment, text)
+
+
+def test_cli_data_check_and_output_folder_errors(
+    ycbv_dir: Path, shared_data: Path, tmp_path: Path, capsys
+) -> None:
+    from graspbench_core.cli import main
+
+    assert main(["data", "check", str(ycbv_dir), "--no-meshes"]) == 0
+    assert capsys.readouterr().out.rstrip().endswith("OK")
+    root = _mini_dataset(ycbv_dir, tmp_path)
+    (root / "models" / "obj_000014.ply").unlink()
+    assert main(["data", "check", str(root)]) == 1
+    out = capsys.readouterr().out
+    assert "problem: " in out and "obj_000014.ply" in out and out.rstrip().endswith("1 problem(s)")
+    res = shared_data / "pose_results" / "gdrnppso_ycbv-test.csv"
+    (tmp_path / "out.csv").mkdir()  # --out is a folder: one clear line, no traceback
+    argv = ["pose-errors", "--dataset", str(ycbv_dir), "--results", str(res)]
+    assert main([*argv, "--out", str(tmp_path / "out.csv")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("graspbench pose-errors: error:") and "out.csv" in err
+    assert "Traceback" not in err

@@ -8,6 +8,7 @@ map world points into the camera, i.e. the paper's ``T_c2w``; the camera pose in
 ``T_w2c`` is its inverse.
 """
 
+from .check import DatasetCheck, check_dataset
 from .dataset import BopDataset, Instance
 from .matching import InstanceMatch, match_estimates
 from .models_info import ModelInfo, read_models_info, write_models_info
@@ -19,12 +20,14 @@ from .scene_gt_info import GtInfoEntry, read_scene_gt_info, write_scene_gt_info
 __all__ = [
     "BopDataset",
     "CameraEntry",
+    "DatasetCheck",
     "Estimate",
     "GtEntry",
     "GtInfoEntry",
     "Instance",
     "InstanceMatch",
     "ModelInfo",
+    "check_dataset",
     "match_estimates",
     "parse_results_name",
     "read_models_info",

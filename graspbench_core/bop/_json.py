@@ -36,8 +36,15 @@ def load_json(path: str | Path) -> Any:
 
 
 def dump_json(path: str | Path, data: Any) -> None:
-    """Write ``data`` as indented JSON (keys in the given order), atomically."""
-    atomic_write_text(path, json.dumps(data, indent=2) + "\n")
+    """Write ``data`` as indented JSON (keys in the given order), atomically.
+
+    NaN and inf are refused (they are not JSON); the writers check their data before this.
+    """
+    try:
+        text = json.dumps(data, indent=2, allow_nan=False)
+    except ValueError as exc:
+        raise ValueError(f"{path}: refusing to write a non-finite number ({exc})") from exc
+    atomic_write_text(path, text + "\n")
 
 
 def require_dict(obj: Any, where: str) -> dict[str, Any]:
@@ -98,24 +105,24 @@ def finite_float(x: Any, where: str) -> float:
     return v
 
 
-def read_per_image_lists(
-    path: str | Path, parse: Callable[[dict[str, Any], str], T]
+def check_per_image_lists(
+    data: Any, where: str, parse: Callable[[dict[str, Any], str], T]
 ) -> dict[int, list[T]]:
-    """Read a ``{"<im_id>": [entry, ...]}`` file (``scene_gt``, ``scene_gt_info``).
+    """Check a parsed ``{"<im_id>": [entry, ...]}`` object (``scene_gt``, ``scene_gt_info``).
 
-    ``parse(entry, where)`` turns one entry into a value; ``where`` names the file, image and
-    list index for its error messages. Returns the lists sorted by image id.
+    ``parse(entry, where)`` checks one entry and turns it into a value; ``where`` (the file)
+    is extended with the image and list index for its error messages. Returns the lists sorted
+    by image id.
     """
-    path = Path(path)
-    data = require_dict(load_json(path), str(path))
+    data = require_dict(data, where)
     out: dict[int, list[T]] = {}
     for key, entries in data.items():
-        im_id = int_key(key, str(path))
+        im_id = int_key(key, where)
         if not isinstance(entries, list):
-            raise ValueError(f"{path} image {key}: expected a list of instances")
+            raise ValueError(f"{where} image {key}: expected a list of instances")
         items = []
         for i, entry in enumerate(entries):
-            where = f"{path} image {key} instance {i}"
-            items.append(parse(require_dict(entry, where), where))
+            w = f"{where} image {key} instance {i}"
+            items.append(parse(require_dict(entry, w), w))
         out[im_id] = items
     return dict(sorted(out.items()))

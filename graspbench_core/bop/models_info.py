@@ -10,13 +10,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..transforms import check_rotation
 from ._json import dump_json, field, finite_float, int_key, load_json, numbers, require_dict
 
-__all__ = ["ContinuousSymmetry", "ModelInfo", "read_models_info", "write_models_info"]
+__all__ = [
+    "ContinuousSymmetry",
+    "ModelInfo",
+    "check_models_info",
+    "read_models_info",
+    "write_models_info",
+]
 
 
 @dataclass(frozen=True)
@@ -96,16 +103,22 @@ def _parse_entry(obj_id: int, entry: dict, where: str) -> ModelInfo:
     )
 
 
-def read_models_info(path: str | Path) -> dict[int, ModelInfo]:
-    """Read and check a ``models_info.json``. Errors name the file, object id and key."""
-    path = Path(path)
-    data = require_dict(load_json(path), str(path))
+def check_models_info(data: Any, where_file: str) -> dict[int, ModelInfo]:
+    """Check a parsed ``models_info.json`` object; errors name ``where_file``, object and key."""
+    data = require_dict(data, where_file)
     out = {}
     for key, entry in data.items():
-        obj_id = int_key(key, str(path))
-        where = f"{path} object {key}"
+        obj_id = int_key(key, where_file)
+        if obj_id <= 0:
+            raise ValueError(f"{where_file}: object id must be positive, got {key!r}")
+        where = f"{where_file} object {key}"
         out[obj_id] = _parse_entry(obj_id, require_dict(entry, where), where)
     return dict(sorted(out.items()))
+
+
+def read_models_info(path: str | Path) -> dict[int, ModelInfo]:
+    """Read and check a ``models_info.json``. Errors name the file, object id and key."""
+    return check_models_info(load_json(path), str(path))
 
 
 def write_models_info(path: str | Path, infos: dict[int, ModelInfo]) -> None:
@@ -135,4 +148,5 @@ def write_models_info(path: str | Path, infos: dict[int, ModelInfo]) -> None:
                 for s in info.symmetries_continuous
             ]
         data[str(int(obj_id))] = entry
+    check_models_info(data, f"{path} (writing)")
     dump_json(path, data)

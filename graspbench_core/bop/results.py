@@ -1,7 +1,9 @@
 """BOP results CSV: ``scene_id,im_id,obj_id,score,R,t,time``.
 
 ``R`` is 9 space-separated floats (row-major, model→camera), ``t`` 3 floats in mm, ``time`` seconds
-per image (``-1`` when unknown). Ids may be zero-padded (``000048``). File name schema:
+per image (``-1`` when unknown). Ids may be zero-padded (``000048``). The header line is optional,
+as in ``bop_toolkit_lib.inout.load_bop_results`` (a first line whose ``scene_id`` field is a
+number is read as data; any other first line must be the header). File name schema:
 ``{method}_{dataset}-{split}.csv``. In memory: :class:`Estimate` with ``T_c2o`` in metres.
 """
 
@@ -125,20 +127,25 @@ def _parse_row(row: list[str], where: str, line: int, orthonormalize: bool = Fal
 def _iter_rows(path: Path) -> Iterable[tuple[int, list[str]]]:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: results file not found")
-    with path.open(newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None:
-            raise ValueError(f"{path}: empty file, expected the header {','.join(RESULTS_HEADER)}")
-        if [h.strip() for h in header] != list(RESULTS_HEADER):
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text ({exc})") from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    first = next(reader, None)
+    if first is None:
+        raise ValueError(f"{path}: empty file, expected the header {','.join(RESULTS_HEADER)}")
+    if [h.strip() for h in first] != list(RESULTS_HEADER):
+        if not first[0].strip().isdigit():
             raise ValueError(
-                f"{path} line 1: expected the header {','.join(RESULTS_HEADER)}, "
-                f"got {','.join(header)}"
+                f"{path} line 1: expected the header {','.join(RESULTS_HEADER)} or a data "
+                f"line, got {','.join(first)}"
             )
-        for row in reader:
-            if not row or all(not c.strip() for c in row):
-                continue
-            yield reader.line_num, row
+        yield reader.line_num, first
+    for row in reader:
+        if not row or all(not c.strip() for c in row):
+            continue
+        yield reader.line_num, row
 
 
 def read_results(path: str | Path, *, orthonormalize: bool = False) -> list[Estimate]:
@@ -189,15 +196,20 @@ def resolve_duplicates(
 
 
 def write_results(path: str | Path, estimates: Iterable[Estimate]) -> None:
-    """Write a BOP results CSV (mm), atomically. Numbers use ``repr`` precision (lossless)."""
+    """Write a BOP results CSV (mm), atomically. Numbers use ``repr`` precision (lossless).
+
+    Every row is checked as :func:`read_results` would check it (ids, finite numbers, a proper
+    rotation) before anything is written; a bad estimate raises ``ValueError`` naming its index.
+    """
     path = Path(path)
     buf = io.StringIO()
     buf.write(",".join(RESULTS_HEADER) + "\n")
-    for e in estimates:
+    for i, e in enumerate(estimates):
         T = np.asarray(e.T_c2o, dtype=np.float64)
         R = " ".join(repr(float(x)) for x in T[:3, :3].reshape(9))
         t = " ".join(repr(float(x) * 1000.0) for x in T[:3, 3])
-        buf.write(
-            f"{e.scene_id},{e.im_id},{e.obj_id},{float(e.score)!r},{R},{t},{float(e.time_s)!r}\n"
-        )
+        fields = [str(e.scene_id), str(e.im_id), str(e.obj_id), repr(float(e.score)), R, t]
+        fields.append(repr(float(e.time_s)))
+        _parse_row(fields, f"{path} (writing) estimate {i}", i + 2)
+        buf.write(",".join(fields) + "\n")
     atomic_write_text(path, buf.getvalue())

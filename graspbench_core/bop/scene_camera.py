@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -26,7 +27,7 @@ from ._json import (
     require_dict,
 )
 
-__all__ = ["CameraEntry", "read_scene_camera", "write_scene_camera"]
+__all__ = ["CameraEntry", "check_scene_camera", "read_scene_camera", "write_scene_camera"]
 
 
 @dataclass(frozen=True)
@@ -41,14 +42,13 @@ class CameraEntry:
     """(4, 4) camera pose in the world, metres; ``None`` when the file has no world pose."""
 
 
-def read_scene_camera(path: str | Path) -> dict[int, CameraEntry]:
-    """Read and check a ``scene_camera.json``. Errors name the file and image id."""
-    path = Path(path)
-    data = require_dict(load_json(path), str(path))
+def check_scene_camera(data: Any, where_file: str) -> dict[int, CameraEntry]:
+    """Check a parsed ``scene_camera.json`` object; errors name ``where_file`` and the image."""
+    data = require_dict(data, where_file)
     out: dict[int, CameraEntry] = {}
     for key, entry in data.items():
-        where = f"{path} image {key}"
-        im_id = int_key(key, str(path))
+        where = f"{where_file} image {key}"
+        im_id = int_key(key, where_file)
         entry = require_dict(entry, where)
         K = numbers(field(entry, "cam_K", where), f"{where} cam_K", 9).reshape(3, 3)
         if K[2, 2] != 1.0 or K[0, 0] <= 0 or K[1, 1] <= 0:
@@ -65,6 +65,11 @@ def read_scene_camera(path: str | Path) -> dict[int, CameraEntry]:
     return dict(sorted(out.items()))
 
 
+def read_scene_camera(path: str | Path) -> dict[int, CameraEntry]:
+    """Read and check a ``scene_camera.json``. Errors name the file and image id."""
+    return check_scene_camera(load_json(path), str(path))
+
+
 def write_scene_camera(path: str | Path, cameras: dict[int, CameraEntry]) -> None:
     """Write ``cameras`` as a BOP ``scene_camera.json`` (mm, world→camera transform)."""
     data = {}
@@ -78,4 +83,5 @@ def write_scene_camera(path: str | Path, cameras: dict[int, CameraEntry]) -> Non
             R, t = pose_to_bop(invert(cam.T_w2c))
             entry["cam_R_w2c"], entry["cam_t_w2c"] = R, t
         data[str(int(im_id))] = entry
+    check_scene_camera(data, f"{path} (writing)")
     dump_json(path, data)

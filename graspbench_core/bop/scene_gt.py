@@ -9,12 +9,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from ._json import dump_json, field, pose_from_bop, pose_to_bop, read_per_image_lists
+from ._json import check_per_image_lists, dump_json, field, load_json, pose_from_bop, pose_to_bop
 
-__all__ = ["GtEntry", "read_scene_gt", "write_scene_gt"]
+__all__ = ["GtEntry", "check_scene_gt", "read_scene_gt", "write_scene_gt"]
 
 
 @dataclass(frozen=True)
@@ -34,9 +35,14 @@ def _parse_gt_entry(entry: dict, where: str) -> GtEntry:
     return GtEntry(obj_id=obj_id, T_c2o=T)
 
 
+def check_scene_gt(data: Any, where: str) -> dict[int, list[GtEntry]]:
+    """Check a parsed ``scene_gt.json`` object; errors name ``where``, the image and the index."""
+    return check_per_image_lists(data, where, _parse_gt_entry)
+
+
 def read_scene_gt(path: str | Path) -> dict[int, list[GtEntry]]:
     """Read and check a ``scene_gt.json``. Errors name the file, image id and list index."""
-    return read_per_image_lists(path, _parse_gt_entry)
+    return check_scene_gt(load_json(path), str(path))
 
 
 def write_scene_gt(path: str | Path, gt: dict[int, list[GtEntry]]) -> None:
@@ -48,4 +54,5 @@ def write_scene_gt(path: str | Path, gt: dict[int, list[GtEntry]]) -> None:
             R, t = pose_to_bop(e.T_c2o)
             rows.append({"cam_R_m2c": R, "cam_t_m2c": t, "obj_id": int(e.obj_id)})
         data[str(int(im_id))] = rows
+    check_scene_gt(data, f"{path} (writing)")
     dump_json(path, data)

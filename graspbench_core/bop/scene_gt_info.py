@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from ._json import dump_json, field, finite_float, numbers, read_per_image_lists
+from ._json import check_per_image_lists, dump_json, field, finite_float, load_json, numbers
 
-__all__ = ["GtInfoEntry", "read_scene_gt_info", "write_scene_gt_info"]
+__all__ = ["GtInfoEntry", "check_scene_gt_info", "read_scene_gt_info", "write_scene_gt_info"]
 
 _INT_FIELDS = ("px_count_all", "px_count_valid", "px_count_visib")
 
@@ -39,9 +40,14 @@ def _parse_info_entry(entry: dict, where: str) -> GtInfoEntry:
     return GtInfoEntry(boxes[0], boxes[1], *counts, visib_fract=frac)  # type: ignore[arg-type]
 
 
+def check_scene_gt_info(data: Any, where: str) -> dict[int, list[GtInfoEntry]]:
+    """Check a parsed ``scene_gt_info.json`` object; errors name ``where``, image and index."""
+    return check_per_image_lists(data, where, _parse_info_entry)
+
+
 def read_scene_gt_info(path: str | Path) -> dict[int, list[GtInfoEntry]]:
     """Read and check a ``scene_gt_info.json``. Errors name the file, image id and list index."""
-    return read_per_image_lists(path, _parse_info_entry)
+    return check_scene_gt_info(load_json(path), str(path))
 
 
 def write_scene_gt_info(path: str | Path, info: dict[int, list[GtInfoEntry]]) -> None:
@@ -59,4 +65,5 @@ def write_scene_gt_info(path: str | Path, info: dict[int, list[GtInfoEntry]]) ->
             }
             for e in info[im_id]
         ]
+    check_scene_gt_info(data, f"{path} (writing)")
     dump_json(path, data)

@@ -57,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError, KeyError) as exc:
+    except (ValueError, OSError, KeyError) as exc:  # OSError: also IsADirectory, Permission
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"graspbench {args.command}: error: {msg}", file=sys.stderr)
         return 1

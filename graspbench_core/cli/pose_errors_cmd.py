@@ -24,12 +24,25 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ..bop import BopDataset, match_estimates, read_results
+    from ..bop import BopDataset, match_estimates, parse_results_name, read_results
     from ..pose_errors import ERROR_COLUMNS, pose_error_table
 
     suffix = args.out.suffix.lower()
     if suffix not in (".csv", ".parquet"):
         raise ValueError(f"--out {args.out}: expected a .csv or .parquet file name")
+    try:
+        _, dataset_name, split = parse_results_name(args.results)
+        if split != args.split:
+            print(
+                f"note: {args.results.name} names split {split!r}, evaluating --split {args.split}"
+            )
+        if dataset_name != args.dataset.resolve().name:
+            print(
+                f"note: {args.results.name} names dataset {dataset_name!r}, "
+                f"the dataset folder is {args.dataset.resolve().name!r}"
+            )
+    except ValueError as exc:
+        print(f"note: {exc}")
     t0 = time.perf_counter()
     estimates = read_results(args.results)  # cheap: fail on a bad file before the heavy work
     dataset = BopDataset(args.dataset, split=args.split)
