@@ -195,6 +195,8 @@ class ClientSession:
             display = None
             try:
                 display = self._gripper(r.selection.gripper)
+                spec = display.spec
+                self.info.show_gripper(spec.display_name, spec.model_source, spec.source)
             except (FileNotFoundError, ValueError, RuntimeError) as exc:
                 problems.append(f"gripper {r.selection.gripper}: {exc}")
             self._update_panels(r)

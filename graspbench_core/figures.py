@@ -17,7 +17,7 @@ Metrics (PROTOCOL.md):
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +41,7 @@ __all__ = [
     "compounded_error_table",
     "estimator_outcome_figure",
     "grasp_transitions",
+    "gripper_labels",
     "gripper_outcome_figure",
     "gripper_s_gen_figure",
     "mean_s_gen_figure",
@@ -123,7 +124,33 @@ def _plain(df: pd.DataFrame) -> pd.DataFrame:
     return out.reset_index(drop=True)
 
 
-def _display(gripper: str) -> str:
+GripperLabels = Mapping[str, str]
+"""Display label per gripper name (see :func:`gripper_labels`)."""
+
+
+def gripper_labels(df: pd.DataFrame) -> dict[str, str]:
+    """Display label per gripper of ``df``: its display name, plus the model source when the rows
+    were not produced with the real model (``"Robotiq 2F-140 (approximate model)"``), so a
+    generated model is never shown as the real one. Several sources of one gripper are all named.
+    """
+    if "gripper" not in df.columns or df.empty:
+        return {}
+    if "gripper_model_source" not in df.columns:
+        return {str(g): _display(str(g)) for g in pd.unique(df["gripper"])}
+    pairs = _plain(df[["gripper", "gripper_model_source"]]).drop_duplicates()
+    labels = {}
+    for gripper, group in pairs.groupby("gripper", sort=False):
+        sources = sorted(str(x) for x in group["gripper_model_source"] if str(x) != "real")
+        suffix = f" ({' + '.join(sources)} model)" if sources else ""
+        if sources and len(group) > len(sources):
+            suffix = f" (real + {' + '.join(sources)} models)"
+        labels[str(gripper)] = _display(str(gripper)) + suffix
+    return labels
+
+
+def _display(gripper: str, labels: GripperLabels | None = None) -> str:
+    if labels and gripper in labels:
+        return labels[gripper]
     try:
         return gripper_facts(gripper).display_name
     except ValueError:
@@ -375,7 +402,9 @@ def _stacked_outcomes(fig: go.Figure, table: pd.DataFrame, x: list, **subplot: i
         )
 
 
-def _gripper_s_gen(sg: pd.DataFrame, mesh_source: str) -> go.Figure:
+def _gripper_s_gen(
+    sg: pd.DataFrame, mesh_source: str, labels: GripperLabels | None = None
+) -> go.Figure:
     title = f"S_gen per object and gripper ({mesh_source} meshes)"
     sg = sg[sg["mesh_source"] == mesh_source]
     if sg.empty:
@@ -385,7 +414,7 @@ def _gripper_s_gen(sg: pd.DataFrame, mesh_source: str) -> go.Figure:
     fig = go.Figure(
         go.Heatmap(
             z=grid.to_numpy(),
-            x=[_display(g) for g in grid.columns],
+            x=[_display(g, labels) for g in grid.columns],
             y=[f"obj {int(o)}" for o in grid.index],
             zmin=0,
             zmax=1,
@@ -403,16 +432,16 @@ def _gripper_s_gen(sg: pd.DataFrame, mesh_source: str) -> go.Figure:
 
 def gripper_s_gen_figure(df: pd.DataFrame, *, mesh_source: str = "gt") -> go.Figure:
     """Heatmap of ``S_gen`` per object (rows) and gripper (columns) for one mesh source."""
-    return _gripper_s_gen(s_gen_table(df), mesh_source)
+    return _gripper_s_gen(s_gen_table(df), mesh_source, gripper_labels(df))
 
 
-def _best_gripper(best: pd.DataFrame) -> go.Figure:
+def _best_gripper(best: pd.DataFrame, labels: GripperLabels | None = None) -> go.Figure:
     title = "Best gripper per object (number of objects, ties split)"
     if best.empty:
         return _empty_figure(title, "no library rows on gt meshes")
     fig = go.Figure(
         go.Bar(
-            x=[_display(g) for g in best["gripper"]],
+            x=[_display(g, labels) for g in best["gripper"]],
             y=best["n_best"],
             customdata=best["objects"],
             hovertemplate="%{x}: %{y:.2f} objects<br>ids: %{customdata}<extra></extra>",
@@ -425,16 +454,16 @@ def _best_gripper(best: pd.DataFrame) -> go.Figure:
 
 def best_gripper_figure(df: pd.DataFrame, *, mesh_source: str = "gt") -> go.Figure:
     """Bar chart: for how many objects each gripper has the highest ``S_gen``."""
-    return _best_gripper(best_gripper_table(df, mesh_source=mesh_source))
+    return _best_gripper(best_gripper_table(df, mesh_source=mesh_source), gripper_labels(df))
 
 
-def _mean_s_gen(mean: pd.DataFrame) -> go.Figure:
+def _mean_s_gen(mean: pd.DataFrame, labels: GripperLabels | None = None) -> go.Figure:
     title = "Mean S_gen per gripper over objects (gt meshes, error bar: std)"
     if mean.empty:
         return _empty_figure(title, "no library rows on gt meshes")
     fig = go.Figure(
         go.Bar(
-            x=[_display(g) for g in mean["gripper"]],
+            x=[_display(g, labels) for g in mean["gripper"]],
             y=mean["mean_s_gen"],
             error_y={"type": "data", "array": mean["std_s_gen"]},
             customdata=mean["n_objects"],
@@ -448,14 +477,14 @@ def _mean_s_gen(mean: pd.DataFrame) -> go.Figure:
 
 def mean_s_gen_figure(df: pd.DataFrame, *, mesh_source: str = "gt") -> go.Figure:
     """Bar chart of the mean ``S_gen`` per gripper (error bars: std over objects)."""
-    return _mean_s_gen(mean_s_gen_table(df, mesh_source=mesh_source))
+    return _mean_s_gen(mean_s_gen_table(df, mesh_source=mesh_source), gripper_labels(df))
 
 
-def _gripper_outcomes(table: pd.DataFrame) -> go.Figure:
+def _gripper_outcomes(table: pd.DataFrame, labels: GripperLabels | None = None) -> go.Figure:
     title = "Library outcomes per gripper (gt meshes), annotated with the maximum jaw opening"
     if table.empty:
         return _empty_figure(title, "no library rows on gt meshes")
-    x = [_display(g) for g in table["gripper"]]
+    x = [_display(g, labels) for g in table["gripper"]]
     fig = go.Figure()
     _stacked_outcomes(fig, table, x)
     for xi, width in zip(x, table["max_width_mm"], strict=True):
@@ -485,7 +514,7 @@ def _gripper_outcome_table(df: pd.DataFrame) -> pd.DataFrame:
 
 def gripper_outcome_figure(df: pd.DataFrame) -> go.Figure:
     """Stacked outcome shares of the library trials per gripper, with each jaw opening noted."""
-    return _gripper_outcomes(_gripper_outcome_table(df))
+    return _gripper_outcomes(_gripper_outcome_table(df), gripper_labels(df))
 
 
 def _s_est_vs_errors(s_est: pd.DataFrame, corr: pd.DataFrame, condition: str) -> go.Figure:
@@ -659,7 +688,7 @@ def estimator_outcome_figure(df: pd.DataFrame) -> go.Figure:
     return _estimator_outcomes(_estimator_outcome_table(df))
 
 
-def _mesh_source_s_gen(table: pd.DataFrame) -> go.Figure:
+def _mesh_source_s_gen(table: pd.DataFrame, labels: GripperLabels | None = None) -> go.Figure:
     title = "Mean S_gen per mesh source (grasps planned and simulated on that mesh)"
     if table.empty:
         return _empty_figure(title, "no library rows")
@@ -671,7 +700,7 @@ def _mesh_source_s_gen(table: pd.DataFrame) -> go.Figure:
                 x=sub["mesh_source"],
                 y=sub["mean_s_gen"],
                 error_y={"type": "data", "array": sub["std_s_gen"]},
-                name="all grippers" if gripper == "all" else _display(gripper),
+                name="all grippers" if gripper == "all" else _display(gripper, labels),
                 marker_color="black" if gripper == "all" else None,
             )
         )
@@ -683,7 +712,7 @@ def _mesh_source_s_gen(table: pd.DataFrame) -> go.Figure:
 
 def mesh_source_s_gen_figure(df: pd.DataFrame) -> go.Figure:
     """Grouped bars of the mean ``S_gen`` per mesh source and gripper (and over all grippers)."""
-    return _mesh_source_s_gen(mesh_source_s_gen_table(df))
+    return _mesh_source_s_gen(mesh_source_s_gen_table(df), gripper_labels(df))
 
 
 def _mesh_source_outcome_table(df: pd.DataFrame) -> pd.DataFrame:
@@ -765,15 +794,16 @@ def all_figures(df: pd.DataFrame) -> list[FigureResult]:
     mean = mean_s_gen_table(df)
     best = best_gripper_table(df)
     grip_out = _gripper_outcome_table(df)
+    labels = gripper_labels(df)
     results = [
-        FigureResult("gripper_s_gen", "S_gen per object and gripper", _gripper_s_gen(sg, "gt"),
-                     (("s_gen", sg),)),
-        FigureResult("best_gripper", "Best gripper per object", _best_gripper(best),
+        FigureResult("gripper_s_gen", "S_gen per object and gripper",
+                     _gripper_s_gen(sg, "gt", labels), (("s_gen", sg),)),
+        FigureResult("best_gripper", "Best gripper per object", _best_gripper(best, labels),
                      (("best_gripper", best),)),
-        FigureResult("gripper_mean_s_gen", "Mean S_gen per gripper", _mean_s_gen(mean),
+        FigureResult("gripper_mean_s_gen", "Mean S_gen per gripper", _mean_s_gen(mean, labels),
                      (("gripper_mean_s_gen", mean),)),
         FigureResult("gripper_outcomes", "Outcome breakdown per gripper",
-                     _gripper_outcomes(grip_out), (("gripper_outcomes", grip_out),)),
+                     _gripper_outcomes(grip_out, labels), (("gripper_outcomes", grip_out),)),
     ]  # fmt: skip
     conditions = [c for c in CONDITIONS if c in set(s_est["condition"])] or ["gt->gt"]
     for condition in conditions:
@@ -796,8 +826,8 @@ def all_figures(df: pd.DataFrame) -> list[FigureResult]:
     results += [
         FigureResult("estimator_outcomes", "Outcomes per object and estimator",
                      _estimator_outcomes(est_out), (("estimator_outcomes", est_out),)),
-        FigureResult("mesh_source_s_gen", "S_gen per mesh source", _mesh_source_s_gen(ms_sg),
-                     (("mesh_source_s_gen", ms_sg),)),
+        FigureResult("mesh_source_s_gen", "S_gen per mesh source",
+                     _mesh_source_s_gen(ms_sg, labels), (("mesh_source_s_gen", ms_sg),)),
         FigureResult("mesh_source_outcomes", "Outcome breakdown per mesh source",
                      _mesh_source_outcomes(ms_out), (("mesh_source_outcomes", ms_out),)),
         FigureResult("compounded_error", "Compounded error", _compounded(comp),

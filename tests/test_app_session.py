@@ -131,6 +131,27 @@ def test_two_sessions_are_independent(data, pool) -> None:
             s.client.server.stop()
 
 
+def test_info_names_the_gripper_model(data, pool, ycbv_dir: Path) -> None:
+    """Real models are named real; without the asset folder a generated one says APPROXIMATE."""
+    s = _session(data, pool)
+    try:
+        s.select(gripper="robotiq_2f_140")
+        assert "Robotiq 2F-140" in s.info.gripper.content
+        assert "real model" in s.info.gripper.content
+    finally:
+        s.close()
+        s.client.server.stop()
+    embedded = InspectorData(ycbv_dir, results=[GDRNPP], grippers_dir=None, n_candidates=4)
+    s = _session(embedded, pool)
+    try:
+        s.select(gripper="robotiq_2f_140")
+        assert embedded.gripper("robotiq_2f_140").model_source == "approximate"
+        assert "**APPROXIMATE** model" in s.info.gripper.content
+    finally:
+        s.close()
+        s.client.server.stop()
+
+
 def test_what_if_moves_the_red_object_and_updates_errors(data, pool) -> None:
     s = _session(data, pool)
     try:

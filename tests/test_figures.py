@@ -410,3 +410,28 @@ def test_single_metric_scatter_highlights_the_selected_instance(rows: pd.DataFra
         s_est_scatter_figure(se, metric="add")
     empty = s_est_scatter_figure(se, estimator="nobody")
     assert empty.layout.annotations[0].text == "no S_est values for this selection"
+
+
+def test_approximate_gripper_models_are_labelled_in_the_figures() -> None:
+    """A generated gripper model is never shown as the real one (issue 3, gripper_model_source)."""
+    from graspbench_core.figures import gripper_labels
+
+    records = [
+        _row(gripper="franka", grasp_id=0),
+        _row(gripper="robotiq_2f_140", gripper_model_source="approximate", grasp_id=0),
+        _row(gripper="wsg_50", gripper_model_source="packaged", grasp_id=0),
+        _row(gripper="sawyer", gripper_model_source="approximate", grasp_id=0),
+        _row(gripper="sawyer", gripper_model_source="real", grasp_id=1),
+    ]
+    df = _frame(records)
+    labels = gripper_labels(df)
+    assert labels == {
+        "franka": "Franka Hand",
+        "robotiq_2f_140": "Robotiq 2F-140 (approximate model)",
+        "wsg_50": "WSG 50 (packaged model)",
+        "sawyer": "Sawyer Electric Gripper (real + approximate models)",
+    }
+    heat = gripper_s_gen_figure(df).data[0]
+    assert "Robotiq 2F-140 (approximate model)" in list(heat.x)
+    bars = gripper_outcome_figure(df).data[0]
+    assert "Franka Hand" in list(bars.x) and "WSG 50 (packaged model)" in list(bars.x)

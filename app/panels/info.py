@@ -45,6 +45,7 @@ class InfoPanel:
     def __init__(self, gui: Any, *, summary: str) -> None:
         with gui.add_folder("Info"):
             self.summary = gui.add_markdown(summary)
+            self.gripper = gui.add_markdown("")
             self.data_problems = gui.add_markdown("")
             self.selection_problems = gui.add_markdown("")
             self.status = gui.add_markdown("")
@@ -58,6 +59,17 @@ class InfoPanel:
     def show_selection_problems(self, problems: Sequence[str]) -> None:
         self.selection_problems.content = (
             "" if not problems else "\n".join(f"⚠ {html.escape(p)}  " for p in problems)
+        )
+
+    def show_gripper(self, display_name: str, model_source: str, source: str) -> None:
+        """Which gripper model the scene and the live trials use (approximate ones say so)."""
+        label = {
+            "real": "real model",
+            "packaged": "packaged model",
+            "approximate": "**APPROXIMATE** model, generated from published dimensions",
+        }.get(model_source, f"{model_source} model")
+        self.gripper.content = (
+            f"Gripper **{html.escape(display_name)}**: {label}  \n_{html.escape(source)}_"
         )
 
     def show_status(self, text: str) -> None:

@@ -94,9 +94,11 @@ def s_gen_figure(df: pd.DataFrame, *, obj_id: int) -> go.Figure:
     table = table[table["obj_id"] == obj_id]
     if table.empty:
         return _empty(title, "no library trials for this object yet")
+    labels = figures.gripper_labels(df)  # approximate models are named as such
     fig = go.Figure()
     for src, part in table.groupby("mesh_source"):
-        fig.add_bar(x=part["gripper"], y=part["s_gen"], name=str(src))
+        x = [labels.get(str(g), str(g)) for g in part["gripper"]]
+        fig.add_bar(x=x, y=part["s_gen"], name=str(src))
     fig.update_layout(title=title, height=300, margin={"t": 40}, yaxis_range=[0, 1])
     return fig
 
