@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from numpy.typing import ArrayLike
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from .bop.dataset import BopDataset
@@ -62,21 +63,23 @@ def re(R_est: np.ndarray, R_gt: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
 
 
-def _transform(R: np.ndarray, t_mm: np.ndarray, pts_mm: np.ndarray) -> np.ndarray:
+def _transform(R: ArrayLike, t_mm: ArrayLike, pts_mm: np.ndarray) -> np.ndarray:
     return pts_mm @ np.asarray(R, float).T + np.asarray(t_mm, float).reshape(1, 3)
 
 
-def add(R_est, t_est_mm, R_gt, t_gt_mm, pts_mm: np.ndarray) -> float:
+def add(
+    R_est: ArrayLike, t_est_mm: ArrayLike, R_gt: ArrayLike, t_gt_mm: ArrayLike, pts_mm: np.ndarray
+) -> float:
     """Average Distance of model points (mm)."""
     d = _transform(R_est, t_est_mm, pts_mm) - _transform(R_gt, t_gt_mm, pts_mm)
     return float(np.linalg.norm(d, axis=1).mean())
 
 
 def adi(
-    R_est: np.ndarray,
-    t_est_mm: np.ndarray,
-    R_gt: np.ndarray,
-    t_gt_mm: np.ndarray,
+    R_est: ArrayLike,
+    t_est_mm: ArrayLike,
+    R_gt: ArrayLike,
+    t_gt_mm: ArrayLike,
     pts_mm: np.ndarray,
     *,
     tree_model: cKDTree | None = None,
@@ -107,7 +110,9 @@ def _hull_indices(pts_mm: np.ndarray) -> np.ndarray:
         return np.arange(len(pts_mm))
 
 
-def _posed_by_symmetries(R_gt, t_gt_mm, syms_mm: np.ndarray, pts_mm: np.ndarray) -> np.ndarray:
+def _posed_by_symmetries(
+    R_gt: ArrayLike, t_gt_mm: ArrayLike, syms_mm: np.ndarray, pts_mm: np.ndarray
+) -> np.ndarray:
     """(S, N, 3): points under each symmetry, then the GT pose: ``R_g (R_s x + t_s) + t_g``."""
     R_g = np.asarray(R_gt, float)
     R_gs = np.matmul(R_g[None], syms_mm[:, :3, :3])  # (S, 3, 3)
@@ -115,14 +120,28 @@ def _posed_by_symmetries(R_gt, t_gt_mm, syms_mm: np.ndarray, pts_mm: np.ndarray)
     return np.matmul(pts_mm[None], np.swapaxes(R_gs, 1, 2)) + t_gs[:, None, :]
 
 
-def _mssd_on(R_est, t_est_mm, R_gt, t_gt_mm, pts_mm: np.ndarray, syms_mm) -> float:
+def _mssd_on(
+    R_est: ArrayLike,
+    t_est_mm: ArrayLike,
+    R_gt: ArrayLike,
+    t_gt_mm: ArrayLike,
+    pts_mm: np.ndarray,
+    syms_mm: ArrayLike,
+) -> float:
     syms = np.asarray(syms_mm, float).reshape(-1, 4, 4)
     est = _transform(R_est, t_est_mm, pts_mm)
     gt = _posed_by_symmetries(R_gt, t_gt_mm, syms, pts_mm)
     return float(np.linalg.norm(gt - est[None], axis=2).max(axis=1).min())
 
 
-def mssd(R_est, t_est_mm, R_gt, t_gt_mm, pts_mm: np.ndarray, syms_mm: np.ndarray) -> float:
+def mssd(
+    R_est: ArrayLike,
+    t_est_mm: ArrayLike,
+    R_gt: ArrayLike,
+    t_gt_mm: ArrayLike,
+    pts_mm: np.ndarray,
+    syms_mm: ArrayLike,
+) -> float:
     """Maximum Symmetry-aware Surface Distance (mm).
 
     ``syms_mm``: (S, 4, 4) symmetry transforms with translations in mm (identity included).
@@ -132,19 +151,19 @@ def mssd(R_est, t_est_mm, R_gt, t_gt_mm, pts_mm: np.ndarray, syms_mm: np.ndarray
     return _mssd_on(R_est, t_est_mm, R_gt, t_gt_mm, pts_mm[_hull_indices(pts_mm)], syms_mm)
 
 
-def _project(K: np.ndarray, pts_c: np.ndarray) -> np.ndarray:
+def _project(K: ArrayLike, pts_c: np.ndarray) -> np.ndarray:
     uvw = pts_c @ np.asarray(K, float).T
     return uvw[..., :2] / uvw[..., 2:3]
 
 
 def mspd(
-    R_est,
-    t_est_mm,
-    R_gt,
-    t_gt_mm,
-    K: np.ndarray,
+    R_est: ArrayLike,
+    t_est_mm: ArrayLike,
+    R_gt: ArrayLike,
+    t_gt_mm: ArrayLike,
+    K: ArrayLike,
     pts_mm: np.ndarray,
-    syms_mm,
+    syms_mm: ArrayLike,
     *,
     subset: np.ndarray | None = None,
 ) -> float:
@@ -195,7 +214,9 @@ class PoseErrors:
 class ModelErrorContext:
     """Per-object precomputation (points in mm, KD-tree, symmetries) reused across instances."""
 
-    def __init__(self, pts_m: np.ndarray, info: ModelInfo, *, step_deg: float | None = None):
+    def __init__(
+        self, pts_m: np.ndarray, info: ModelInfo, *, step_deg: float | None = None
+    ) -> None:
         self.pts_mm = np.asarray(pts_m, dtype=np.float64) * 1000.0
         self.tree = cKDTree(self.pts_mm)
         syms = symmetry_transforms(info, step_deg=step_deg).copy()

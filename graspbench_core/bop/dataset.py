@@ -59,7 +59,9 @@ class Instance:
 class BopDataset:
     """Read-only view of a BOP dataset folder. Everything returned is in metres."""
 
-    def __init__(self, root: str | Path, *, split: str = "test", models_dir: str = "models"):
+    def __init__(
+        self, root: str | Path, *, split: str = "test", models_dir: str = "models"
+    ) -> None:
         self.root = Path(root)
         self.split = split
         self.models_path = self.root / models_dir
