@@ -69,6 +69,22 @@ class Tolerances:
     """Trial early stop: the fingers have stopped when the driver moved less than this fraction
     of its closing speed over the stall window."""
 
+    min_grasp_width_m: float = 2e-3
+    """Smallest jaw width a grasp may ask for: thinner parts cannot be held between real pads
+    (metres; ``GripperSpec.min_width_m`` is never below it)."""
+
+    closed_width_margin_m: float = 2e-3
+    """A gripper's ``min_width_m`` is at least its model's measured closed width plus this, so
+    the fingers can still squeeze the thinnest grasp it is given (metres)."""
+
+    ray_parallel_cos: float = 1e-12
+    """Grasp sampling: a ray whose direction's cosine with the hit face's normal is below this
+    is taken as parallel to the face (degenerate faces have a zero normal): no usable hit."""
+
+    model_width_shortfall_m: float = 1e-3
+    """A gripper model that opens this much less than its published maximum width is noted in
+    the log (its measured maximum is used; metres)."""
+
 
 tol = Tolerances()
 """The tolerances in force. Tests may compare against these, never against literals."""
