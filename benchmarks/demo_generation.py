@@ -29,6 +29,7 @@ def main() -> None:
     log = logging.getLogger("graspbench_core.demo.make")
     log.setLevel(logging.INFO)
     log.addHandler(_Grab())
+    load_before = os.getloadavg()[0]  # before generating: what the other users were doing
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "demo"
         w0, c0 = time.perf_counter(), time.process_time()
@@ -38,7 +39,8 @@ def main() -> None:
         w1 = time.perf_counter()
         second = make_demo(root, seed=0)
         reuse = time.perf_counter() - w1
-    print(f"load average before: {os.getloadavg()[0]:.2f} (2 shared cores: wall time is noisy)")
+    print(f"load average before: {load_before:.2f}, after: {os.getloadavg()[0]:.2f} ", end="")
+    print("(2 shared cores: wall time is noisy)")
     print(f"generation: wall {wall:.1f} s, CPU {cpu:.1f} s, dataset {size / 1e6:.1f} MB")
     for s in stages:
         print(f"  {s}")

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -22,7 +24,7 @@ from graspbench_core.bop import (
 )
 from graspbench_core.config import load_config
 from graspbench_core.demo.make import CONFIG_FILE, METADATA_FILE, make_demo
-from graspbench_core.demo.objects import YCBV_OBJECTS, build_proxies
+from graspbench_core.demo.objects import YCBV_OBJECTS, build_proxies, build_proxy
 from graspbench_core.demo.reconstructions import (
     METHODS,
     PROFILES,
@@ -57,6 +59,7 @@ def test_proxies_watertight_with_real_sizes(proxies, ycbv_dir: Path) -> None:
         r = real[str(i)]
         assert p.mesh.is_watertight, p.name
         assert p.mesh.volume > 0
+        assert len(p.mesh.split(only_watertight=False)) == 1, p.name  # one connected body
         size_mm = p.mesh.extents * 1000
         want = np.array([r["size_x"], r["size_y"], r["size_z"]])
         assert np.all(np.abs(size_mm / want - 1) < 0.01), (p.name, size_mm, want)
@@ -212,6 +215,7 @@ def test_estimate_error_statistics(demo: Path) -> None:
 def test_same_seed_same_bytes_and_cache_reuse(tmp_path: Path) -> None:
     kw = dict(seed=3, obj_ids=(4, 14, 21), n_scenes=2, n_images=2, methods=("neuralangelo",))
     a = make_demo(tmp_path / "a", **kw)
+    build_proxy.cache_clear()  # the second copy rebuilds every object from scratch
     b = make_demo(tmp_path / "b", **kw)
     assert not a.reused and not b.reused
     files = sorted(
@@ -223,6 +227,19 @@ def test_same_seed_same_bytes_and_cache_reuse(tmp_path: Path) -> None:
     t0 = time.perf_counter()
     again = make_demo(tmp_path / "a", **kw)
     assert again.reused and time.perf_counter() - t0 < 1.0
+    # a fresh process (what the CLI pays): answered before trimesh / PyBullet / SciPy load
+    code = (
+        "import sys, time; t0 = time.perf_counter()\n"
+        "from graspbench_core.demo.make import make_demo\n"
+        f"r = make_demo({str(tmp_path / 'a')!r}, **{kw!r})\n"
+        "heavy = [m for m in ('trimesh', 'pybullet', 'scipy') if m in sys.modules]\n"
+        "print(r.reused, heavy, time.perf_counter() - t0)\n"
+    )
+    t0 = time.perf_counter()
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    elapsed = time.perf_counter() - t0
+    assert run.stdout.split()[:2] == ["True", "[]"], run.stdout + run.stderr
+    assert elapsed < 1.5, elapsed  # generous: 2 shared cores; typically ~0.1 s
     with pytest.raises(ValueError, match="not a graspbench demo"):
         (tmp_path / "other").mkdir()
         (tmp_path / "other" / "x.txt").write_text("x")

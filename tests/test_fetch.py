@@ -672,8 +672,6 @@ def test_cli_coexists_with_the_data_group(server: Server, tmp_path: Path) -> Non
     parser = build_parser()
     data_parser = parser._subparsers._group_actions[0].choices["data"]  # type: ignore[union-attr]
     data_sub = data_parser._subparsers._group_actions[0]  # type: ignore[union-attr]
-    if "fetch" not in data_sub.choices:  # until the lead wires it into data_cmd.py
-        register_fetch(data_sub)
     assert {"make-demo", "fetch"} <= set(data_sub.choices)
     url = server.serve("/dev.zip", zip_bytes(gripper_members()))
     args = parser.parse_args(

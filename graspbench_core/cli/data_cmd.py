@@ -67,8 +67,8 @@ def _check(args: argparse.Namespace) -> int:
 def _make_demo(args: argparse.Namespace) -> int:
     from ..demo.make import make_demo
 
-    if not args.force:
-        print("graspbench data make-demo: generating or reusing the demo dataset ...", flush=True)
+    what = "regenerating" if args.force else "generating or reusing"
+    print(f"graspbench data make-demo: {what} the demo dataset ...", flush=True)
     logging.getLogger("graspbench_core.demo").setLevel(logging.INFO)
     result = make_demo(args.out, seed=args.seed, force=args.force)
     verb = "reused" if result.reused else f"generated in {result.elapsed_s:.1f} s"

@@ -3,36 +3,59 @@
 Everything in it is synthetic: procedural proxies of the YCB-V objects, settled table scenes,
 artifact-profile "reconstructions" and synthetic pose estimates. See :func:`make_demo`
 (``graspbench data make-demo``).
+
+The names below are imported lazily (on first access), so ``import graspbench_core.demo`` and
+the reuse of an existing dataset stay free of trimesh, PyBullet and SciPy.
 """
 
-from .estimates import ESTIMATORS as ESTIMATORS
-from .estimates import EstimatorProfile as EstimatorProfile
-from .make import DemoDataset as DemoDataset
-from .make import default_demo_dir as default_demo_dir
-from .make import make_demo as make_demo
-from .objects import YCBV_OBJECTS as YCBV_OBJECTS
-from .objects import ProxyObject as ProxyObject
-from .objects import build_proxies as build_proxies
-from .objects import build_proxy as build_proxy
-from .reconstructions import METHODS as METHODS
-from .reconstructions import PROFILES as PROFILES
-from .reconstructions import ArtifactProfile as ArtifactProfile
-from .reconstructions import chamfer_distance_mm as chamfer_distance_mm
-from .reconstructions import reconstruct_all as reconstruct_all
+from __future__ import annotations
 
-__all__ = [
-    "ESTIMATORS",
-    "METHODS",
-    "PROFILES",
-    "YCBV_OBJECTS",
-    "ArtifactProfile",
-    "DemoDataset",
-    "EstimatorProfile",
-    "ProxyObject",
-    "build_proxies",
-    "build_proxy",
-    "chamfer_distance_mm",
-    "default_demo_dir",
-    "make_demo",
-    "reconstruct_all",
-]
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .estimates import ESTIMATORS as ESTIMATORS
+    from .estimates import EstimatorProfile as EstimatorProfile
+    from .layout import METHODS as METHODS
+    from .layout import DemoDataset as DemoDataset
+    from .layout import default_demo_dir as default_demo_dir
+    from .make import make_demo as make_demo
+    from .objects import YCBV_OBJECTS as YCBV_OBJECTS
+    from .objects import ProxyObject as ProxyObject
+    from .objects import build_proxies as build_proxies
+    from .objects import build_proxy as build_proxy
+    from .reconstructions import PROFILES as PROFILES
+    from .reconstructions import ArtifactProfile as ArtifactProfile
+    from .reconstructions import chamfer_distance_mm as chamfer_distance_mm
+    from .reconstructions import reconstruct_all as reconstruct_all
+
+_WHERE = {
+    "ESTIMATORS": "estimates",
+    "EstimatorProfile": "estimates",
+    "METHODS": "layout",
+    "DemoDataset": "layout",
+    "default_demo_dir": "layout",
+    "make_demo": "make",
+    "YCBV_OBJECTS": "objects",
+    "ProxyObject": "objects",
+    "build_proxies": "objects",
+    "build_proxy": "objects",
+    "PROFILES": "reconstructions",
+    "ArtifactProfile": "reconstructions",
+    "chamfer_distance_mm": "reconstructions",
+    "reconstruct_all": "reconstructions",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_WHERE])

@@ -240,8 +240,13 @@ def _rounded_box(inner: Sequence[float], radius: float) -> trimesh.Trimesh:
 
 
 def _extrude(poly: shapely.geometry.Polygon, height: float) -> trimesh.Trimesh:
-    """Prism of a 2D polygon (xy) of ``height`` centred on z = 0."""
-    mesh = trimesh.creation.extrude_polygon(poly, height)
+    """Prism of a 2D polygon (xy) of ``height`` centred on z = 0.
+
+    The triangulation engine is named (manifold3d, a declared dependency): left to trimesh, it
+    is whichever engine happens to be installed (mapbox_earcut first), and the caps' triangles,
+    hence the files, would depend on the environment.
+    """
+    mesh = trimesh.creation.extrude_polygon(poly, height, engine="manifold")
     mesh.apply_translation([0.0, 0.0, -height / 2.0])
     return mesh
 
@@ -557,7 +562,11 @@ def _clamp_design(
     w: float,
     pivot_r: float,
 ) -> trimesh.Trimesh:
-    """Spring clamp outline, mirror-symmetric in x, long along y; extruded centred on z."""
+    """Spring clamp outline, mirror-symmetric in x, long along y; extruded centred on z.
+
+    The two arms meet at the jaw and are joined through the pivot by a cross bar (the spring's
+    axle), so the clamp is one connected body with the thick pivot disc on the bar.
+    """
     jaw_y = half_y - 12.0
     arms = []
     for sgn in (1.0, -1.0):
@@ -567,7 +576,9 @@ def _clamp_design(
             ).buffer(w)
         )
     jaw = shapely.geometry.box(-12.0, jaw_y - 10.0, 12.0, half_y)
-    outline = shapely.union_all([*arms, jaw])
+    bar = shapely.geometry.box(-(half_x - w), 12.0 - 0.8 * w, half_x - w, 12.0 + 0.8 * w)
+    outline = shapely.union_all([*arms, jaw, bar])
+    assert outline.geom_type == "Polygon", outline.geom_type  # one piece
     pivot = shapely.geometry.Point(0.0, 12.0).buffer(pivot_r, quad_segs=16)
     return _union([_extrude(outline, arm_thick), _extrude(pivot, thick)])
 
@@ -697,10 +708,18 @@ _RECIPES: dict[int, _Recipe] = {
     ),
     18: _Recipe(_marker, "tip_scale", 0.05, 0.9, "elliptic pen body with a conical tip"),
     19: _Recipe(
-        _large_clamp, "handle_end_x_mm", 0.0, 40.0, "spring clamp: arms, jaw and a thick pivot"
+        _large_clamp,
+        "handle_end_x_mm",
+        0.0,
+        40.0,
+        "spring clamp: arms joined at the jaw and by a pivot bar",
     ),
     20: _Recipe(
-        _xl_clamp, "handle_end_x_mm", 0.0, 60.0, "large spring clamp: arms, jaw and a thick pivot"
+        _xl_clamp,
+        "handle_end_x_mm",
+        0.0,
+        60.0,
+        "large spring clamp: arms joined at the jaw and by a pivot bar",
     ),
     21: _Recipe(
         _rounded_box_design,

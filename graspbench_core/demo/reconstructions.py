@@ -27,6 +27,8 @@ import numpy as np
 import trimesh
 from scipy import ndimage
 
+from .layout import METHODS
+
 __all__ = [
     "METHODS",
     "PROFILES",
@@ -180,18 +182,6 @@ PROFILES: dict[str, ArtifactProfile] = {
         ),
     )
 }
-
-METHODS: tuple[str, ...] = (
-    "instant-ngp",
-    "nerfacto",
-    "neuralangelo",
-    "unisurf",
-    "monosdf",
-    "bakedsdf",
-    "volsdf",
-    "realitycapture",
-)
-"""The paper's eight methods, in its order."""
 
 _TARGET_VOXELS = 90_000
 _PAD_MM = 24.0
