@@ -25,6 +25,7 @@ __all__ = [
     "load_object_mesh",
     "mesh_content_hash",
     "mesh_diameter",
+    "mesh_name",
 ]
 
 log = logging.getLogger(__name__)
@@ -156,10 +157,16 @@ def load_object_mesh(
             )
     scale = 1e-3 if file_units == "mm" else 1.0
     mesh.apply_scale(scale)
+    mesh.metadata["file_path"] = str(path)  # for messages about this mesh (see mesh_name)
     report = check_mesh(mesh)
     if report.problems():  # the sampler warns where it matters; pose errors do not care
         log.info("%s: %s", path, "; ".join(report.problems()))
     return mesh
+
+
+def mesh_name(mesh: trimesh.Trimesh, default: str = "object") -> str:
+    """The file a mesh was loaded from (by :func:`load_object_mesh`), else ``default``."""
+    return str(mesh.metadata.get("file_path") or default)
 
 
 def mesh_content_hash(mesh: trimesh.Trimesh) -> str:

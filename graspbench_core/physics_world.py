@@ -32,6 +32,7 @@ from .cache import cache_dir
 from .gripper_models import GripperModel, load_gripper
 from .grippers import GripperSpec
 from .meshes import mesh_content_hash
+from .tolerances import tol
 from .transforms import make_transform, matrix_to_quat_xyzw, quat_xyzw_to_matrix
 
 __all__ = ["PhysicsParams", "PhysicsWorld", "convex_decomposition"]
@@ -43,8 +44,10 @@ VHACD_INPUT_FACES = 3000
 otherwise; the decomposition of the decimated mesh is within a millimetre of the scan's)."""
 VHACD_PARAMS = {"resolution": 50000, "depth": 8, "maxNumVerticesPerCH": 64}
 """``pybullet.vhacd`` parameters (part of the cache key)."""
-MOUNT_FORCE_N = 2000.0
-"""Maximum force of the constraint that carries the free-floating gripper."""
+MOUNT_FORCE_N = 1000.0
+"""Maximum force of the constraint that carries the free-floating gripper (N). The trial passes
+it on every mount move (before, the moves fell back to ``move_mount``'s own 1000 N default while
+the mount was attached with 2000 N; 1000 N is what every trial has used)."""
 
 
 def _cache_root() -> Path:
@@ -65,13 +68,29 @@ def _silenced_stdout() -> Iterator[None]:
         os.close(saved)
 
 
+def _thinnest_extent_m(vertices: np.ndarray) -> float:
+    """Extent of the vertices along their thinnest principal axis (0 for a flat mesh)."""
+    centred = vertices - vertices.mean(axis=0)
+    _, _, axes = np.linalg.svd(centred, full_matrices=False)
+    proj = centred @ axes.T
+    return float(np.min(proj.max(axis=0) - proj.min(axis=0))) if proj.shape[1] == 3 else 0.0
+
+
 def convex_decomposition(mesh: trimesh.Trimesh, *, name: str = "mesh") -> Path:
     """OBJ file with the convex decomposition of ``mesh`` (metres, object frame), cached.
 
-    Raises ``ValueError`` naming ``name`` when the mesh has no faces or V-HACD yields nothing.
+    Raises ``ValueError`` naming ``name`` when the mesh has no faces, NaN vertices, no thickness
+    (a flat mesh: V-HACD would not return on it) or when V-HACD yields nothing.
     """
     if len(mesh.faces) == 0 or not np.all(np.isfinite(mesh.vertices)):
         raise ValueError(f"{name}: cannot decompose a mesh without faces or with NaN vertices")
+    thickness_m = _thinnest_extent_m(np.asarray(mesh.vertices, dtype=np.float64))
+    if thickness_m < tol.min_object_thickness_m:
+        raise ValueError(
+            f"{name}: the mesh is flat ({thickness_m * 1000:.3g} mm thick along its thinnest "
+            f"axis, at least {tol.min_object_thickness_m * 1000:g} mm expected): a physics "
+            "object needs a volume"
+        )
     params_key = "-".join(f"{k}{v}" for k, v in sorted(VHACD_PARAMS.items()))
     key = f"{mesh_content_hash(mesh)}-f{VHACD_INPUT_FACES}-{params_key}"
     out = _cache_root() / f"{key}.obj"

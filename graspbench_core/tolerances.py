@@ -50,6 +50,10 @@ class Tolerances:
     slip_rotation_deg: float = 20.0
     """Trial: the object turned more than this relative to the gripper -> ``slipped`` (degrees)."""
 
+    min_object_thickness_m: float = 1e-4
+    """A physics object thinner than this along its thinnest principal axis is refused as flat
+    (V-HACD does not return on a planar mesh; metres)."""
+
     far_from_object_m: float = 0.5
     """Trial: a grasp whose gripper at the target pose is farther than this from the object is a
     mistake (wrong frame or units), reported as ``error`` rather than ``no_contact`` (metres)."""

@@ -14,24 +14,24 @@ Phases, in protocol order (``PHASES``):
 ``approach``
     Kinematic swept check: the gripper is placed at poses every ``approach_check_step_m`` from the
     pre-grasp pose to the target and ``getClosestPoints`` measures the penetration; deeper than
-    ``tol.penetration_depth_m`` -> ``collision`` (no stepping: stepping would nudge the floating
-    object). A target farther than ``tol.far_from_object_m`` from the object -> ``error``. The
+    ``penetration_depth_m`` -> ``collision`` (no stepping: stepping would nudge the floating
+    object). A target farther than ``far_from_object_m`` from the object -> ``error``. The
     gripper then stands at the target; ``settle_before_close_s`` of simulation follows (the
     reference also detects collisions during it).
 ``close``
     The driver closes under velocity control (the spec's speed and force), followers slaved every
     step, gravity still off, until the fingers stall or ``close_time_s``. Fewer than two fingers
-    within ``tol.contact_distance_m`` of the object -> ``no_contact``. ``settle_after_close_s``.
+    within ``contact_distance_m`` of the object -> ``no_contact``. ``settle_after_close_s``.
 ``lift``
     Gravity on (``gravity_m_s2`` along world z), ``gravity_settle_s``, then the mount lifts the
     gripper ``lift_height_m`` in ``lift_height_m / lift_speed_m_s`` seconds along a smoothstep
     profile (no velocity jumps: fewer chaotic transients).
 ``hold``
     ``hold_time_s`` at the top. The object lost (fewer than two fingers touching, or its pose in
-    the gripper frame moved more than ``tol.slip_translation_m`` / ``tol.slip_rotation_deg`` since
+    the gripper frame moved more than ``slip_translation_m`` / ``slip_rotation_deg`` since
     closing) -> ``slipped``, otherwise ``success``.
 
-Non-finite states or an object faster than ``tol.explode_speed_m_s`` -> ``error`` at any phase.
+Non-finite states or an object faster than ``explode_speed_m_s`` -> ``error`` at any phase.
 
 Two protocols share this code (``TrialSettings.protocol``):
 
@@ -45,7 +45,7 @@ Two protocols share this code (``TrialSettings.protocol``):
   the smoothstep lift's acceleration is largest at its start, so the load on the grasp only falls
   from then on to plain gravity in the hold. "At rest" compares mean poses of the object in the
   gripper frame over two consecutive ``hold_rest_s`` windows (squeezed jaws chatter, so speeds
-  never settle, mean poses do) against ``tol.rest_speed_m_s`` / ``tol.rest_turn_rate_rad_s``.
+  never settle, mean poses do) against ``rest_speed_m_s`` / ``rest_turn_rate_rad_s``.
   ``benchmarks/trial_throughput.py`` measures how often both protocols give the same outcome.
 
 Same inputs, same result and same recording (PyBullet is deterministic for the same sequence of
@@ -70,8 +70,8 @@ import trimesh
 from numpy.typing import ArrayLike, NDArray
 
 from .grippers import GripperSpec
-from .meshes import mesh_content_hash
-from .physics_world import PhysicsParams, PhysicsWorld
+from .meshes import mesh_content_hash, mesh_name
+from .physics_world import MOUNT_FORCE_N, PhysicsParams, PhysicsWorld
 from .tolerances import tol
 from .transforms import check_transform, invert, rotation_angle_deg
 
@@ -129,14 +129,37 @@ class TrialSettings:
     hold_time_s: float = 0.5
     stall_window_s: float = 0.05
     """Fast protocol: the fingers have stalled when the driver moved less than
-    ``tol.stall_speed_fraction`` of its speed over this window."""
+    ``stall_speed_fraction`` of its speed over this window."""
     hold_rest_s: float = 0.025
     """Fast protocol: the window of the at-rest test (two consecutive windows of mean poses)."""
     lost_check_every_steps: int = 3
     """Fast protocol: how often (steps) the lift and hold look for a lost object."""
     record_rate_hz: float = 60.0
-    """Sampling rate of recordings."""
+    """Sampling rate of recordings (every phase change and the end add one sample each)."""
     protocol: Literal["fast", "reference"] = "fast"
+    """``fast`` (the early stops of the module docstring) or ``reference`` (fixed durations)."""
+    # The trial's judgement thresholds. Their defaults live in graspbench_core.tolerances (one
+    # place); they are settings here so that a run can override them and the per-row
+    # settings hash records them.
+    contact_distance_m: float = tol.contact_distance_m
+    """Closer than this counts as touching."""
+    penetration_depth_m: float = tol.penetration_depth_m
+    """Deeper gripper-object penetration on the approach -> ``collision``."""
+    far_from_object_m: float = tol.far_from_object_m
+    """A target farther than this from the object -> ``error`` (wrong frame or units)."""
+    slip_translation_m: float = tol.slip_translation_m
+    """Object moved more than this in the gripper since closing -> ``slipped``."""
+    slip_rotation_deg: float = tol.slip_rotation_deg
+    """Object turned more than this in the gripper since closing -> ``slipped``."""
+    explode_speed_m_s: float = tol.explode_speed_m_s
+    """Object faster than this -> ``error`` (physics blow-up)."""
+    rest_speed_m_s: float = tol.rest_speed_m_s
+    """Fast protocol: mean-pose drift below this counts as at rest."""
+    rest_turn_rate_rad_s: float = tol.rest_turn_rate_rad_s
+    """Fast protocol: mean-orientation turn rate below this counts as at rest."""
+    stall_speed_fraction: float = tol.stall_speed_fraction
+    """Fast protocol: the fingers stalled when the driver moved less than this fraction of its
+    closing speed over ``stall_window_s``."""
 
     def __post_init__(self) -> None:
         for name in (
@@ -146,10 +169,37 @@ class TrialSettings:
             "lift_speed_m_s",
             "record_rate_hz",
             "object_mass_kg",
+            "stall_window_s",
+            "hold_rest_s",
+            "contact_distance_m",
+            "penetration_depth_m",
+            "far_from_object_m",
+            "slip_translation_m",
+            "slip_rotation_deg",
+            "explode_speed_m_s",
+            "rest_speed_m_s",
+            "rest_turn_rate_rad_s",
+            "stall_speed_fraction",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"TrialSettings.{name}: expected a positive number, got {v!r}")
+        for name in (
+            "approach_distance_m",
+            "open_margin_m",
+            "settle_before_close_s",
+            "settle_after_close_s",
+            "gravity_settle_s",
+            "lift_height_m",
+            "hold_time_s",
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"TrialSettings.{name}: expected a number >= 0, got {v!r}")
+        for name in ("solver_iterations", "lost_check_every_steps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"TrialSettings.{name}: expected an integer >= 1, got {v!r}")
         if self.object_friction < 0 or not math.isfinite(self.object_friction):
             raise ValueError(
                 f"TrialSettings.object_friction: expected >= 0, got {self.object_friction!r}"
@@ -295,7 +345,7 @@ def get_world(
     if world is not None and world.client >= 0:
         _WORLDS.move_to_end(key)
         return world
-    world = PhysicsWorld(mesh, gripper, params)
+    world = PhysicsWorld(mesh, gripper, params, name=mesh_name(mesh))
     _WORLDS[key] = world
     while len(_WORLDS) > _MAX_WORLDS:
         _, old = _WORLDS.popitem(last=False)
@@ -382,7 +432,7 @@ class _Run:
         pos = pb.getBasePositionAndOrientation(self.w.object, physicsClientId=self.c)[0]
         if not (math.isfinite(v) and math.isfinite(wv) and all(map(math.isfinite, pos))):
             raise _TrialEnd("error", "physics blow-up: non-finite object state")
-        if v > tol.explode_speed_m_s:
+        if v > self.s.explode_speed_m_s:
             raise _TrialEnd("error", f"physics blow-up: object speed {v:.3g} m/s")
 
     # ---- checks --------------------------------------------------------------------------
@@ -391,19 +441,11 @@ class _Run:
         pts = pb.getClosestPoints(self.g.body, self.w.object, 0.0, physicsClientId=self.c)
         return max([-p[8] for p in pts], default=0.0)
 
-    def at_rest(self) -> bool:
-        """The object does not move relative to the gripper's base (linear and angular)."""
-        vo, wo = pb.getBaseVelocity(self.w.object, physicsClientId=self.c)
-        vg, wg = pb.getBaseVelocity(self.g.body, physicsClientId=self.c)
-        dv = math.dist(vo, vg)
-        dw = math.dist(wo, wg)
-        return dv < tol.rest_speed_m_s and dw < tol.rest_speed_m_s * 10
-
     def rested(self, tracker: list[NDArray[np.float64]]) -> bool:
         """Call every ``lost_check_every_steps``: True once the object's mean position in the
         gripper frame over the last ``hold_rest_s`` differs from the mean over the
-        ``hold_rest_s`` before by less than ``tol.rest_speed_m_s * hold_rest_s`` (and its mean
-        rotation by less than ``tol.rest_turn_rate_rad_s * hold_rest_s``). Means, because
+        ``hold_rest_s`` before by less than ``rest_speed_m_s * hold_rest_s`` (and its mean
+        rotation by less than ``rest_turn_rate_rad_s * hold_rest_s``). Means, because
         squeezed jaws chatter: instantaneous speeds never settle, the average pose does."""
         T = self.T_g2o()
         tracker.append(np.concatenate([T[:3, 3], T[:3, :3].ravel()]))
@@ -414,12 +456,16 @@ class _Run:
         del tracker[: -2 * n]
         a = np.mean(tracker[:n], axis=0)
         b = np.mean(tracker[n:], axis=0)
-        limit_m = tol.rest_speed_m_s * n * every_s
-        limit_rad = tol.rest_turn_rate_rad_s * n * every_s
+        limit_m = self.s.rest_speed_m_s * n * every_s
+        limit_rad = self.s.rest_turn_rate_rad_s * n * every_s
         moved = float(np.linalg.norm(b[:3] - a[:3]))
         # Frobenius distance of the mean rotation matrices: ~sqrt(2) x the angle for small ones
         turned = float(np.linalg.norm(b[3:] - a[3:])) / math.sqrt(2.0)
         return moved < limit_m and turned < limit_rad
+
+    def touching(self) -> frozenset[int]:
+        """The finger groups touching the object (within ``contact_distance_m``)."""
+        return self.g.fingers_in_contact(self.w.object, distance_m=self.s.contact_distance_m)
 
     def T_g2o(self) -> NDArray[np.float64]:
         return invert(self.g.tcp_pose()) @ self.w.object_pose()
@@ -433,14 +479,14 @@ class _Run:
 
     def lost(self) -> str:
         """Why the object is lost ('' while held)."""
-        n = len(self.g.fingers_in_contact(self.w.object))
+        n = len(self.touching())
         self.n_fingers = n
         d, r = self.drift()
         if n < 2:
             return f"object lost: {n} finger(s) touching after the lift"
-        if d > tol.slip_translation_m:
+        if d > self.s.slip_translation_m:
             return f"object slipped {d * 1000:.1f} mm in the gripper"
-        if r > tol.slip_rotation_deg:
+        if r > self.s.slip_rotation_deg:
             return f"object turned {r:.1f} deg in the gripper"
         return ""
 
@@ -456,7 +502,7 @@ class _Run:
         g.hold_driver(q_open)
         T_pre = _translate_along(T_w2g, 2, -s.approach_distance_m)
         g.set_tcp_pose(T_pre)
-        g.move_mount(T_pre)
+        g.move_mount(T_pre, max_force_n=MOUNT_FORCE_N)
         if self.record:
             self._sample()
         # approach: kinematic swept check
@@ -465,39 +511,39 @@ class _Run:
         for d in np.linspace(-s.approach_distance_m, 0.0, n):
             g.set_tcp_pose(_translate_along(T_w2g, 2, float(d)))
             depth = self.penetration_m()
-            if depth > tol.penetration_depth_m:
+            if depth > s.penetration_depth_m:
                 g.set_tcp_pose(T_w2g)
                 raise _TrialEnd(
                     "collision",
                     f"gripper penetrates the object {depth * 1000:.1f} mm at "
                     f"{-d * 1000:.0f} mm before the target",
                 )
-        near = pb.getClosestPoints(g.body, w.object, tol.far_from_object_m, physicsClientId=self.c)
+        near = pb.getClosestPoints(g.body, w.object, s.far_from_object_m, physicsClientId=self.c)
         if not near:
             raise _TrialEnd(
                 "error",
-                f"the gripper at the target is more than {tol.far_from_object_m} m from the "
+                f"the gripper at the target is more than {s.far_from_object_m} m from the "
                 "object (wrong frame or units?)",
             )
         g.set_tcp_pose(T_w2g)
-        g.move_mount(T_w2g)
-        touching = min(p[8] for p in near) <= tol.contact_distance_m
+        g.move_mount(T_w2g, max_force_n=MOUNT_FORCE_N)
+        touching = min(p[8] for p in near) <= s.contact_distance_m
         if not self.fast or touching:
             for _ in range(s.steps(s.settle_before_close_s)):
                 self.step()
-                if not self.fast and self.penetration_m() > tol.penetration_depth_m:
+                if not self.fast and self.penetration_m() > s.penetration_depth_m:
                     raise _TrialEnd("collision", "gripper penetrates the object at the target")
         # close
         self.set_phase("close")
         g.drive_close()
         # fast: closing ends when the fingers have stalled (the mean driver position of the last
-        # half window is within tol.stall_speed_fraction of the closing speed of the half window
+        # half window is within stall_speed_fraction of the closing speed of the half window
         # before; means, because squeezing jaws chatter) AND the object rests in the hand (an
         # object still being squeezed out keeps the reference's full-length close busy, so it
         # keeps the fast one busy too)
         half = max(1, s.steps(s.stall_window_s) // 2)
         q_hist = [g.driver_q()]
-        stall_dq = tol.stall_speed_fraction * spec.closing_speed * half * s.time_step_s
+        stall_dq = s.stall_speed_fraction * spec.closing_speed * half * s.time_step_s
         tracker: list[NDArray[np.float64]] = []
         every = s.lost_check_every_steps
         closed_at_rest = False
@@ -508,18 +554,18 @@ class _Run:
                 moved = abs(np.mean(q_hist[-half:]) - np.mean(q_hist[-2 * half : -half]))
                 rested = self.rested(tracker)
                 if moved < stall_dq and (
-                    rested or not g.fingers_in_contact(w.object)  # or squeezed out, gone
+                    rested or not self.touching()  # or squeezed out, gone
                 ):
                     closed_at_rest = rested
                     break
-        self.n_fingers = len(g.fingers_in_contact(w.object))
+        self.n_fingers = len(self.touching())
         if self.n_fingers < 2:
             raise _TrialEnd(
                 "no_contact", f"{self.n_fingers} finger(s) touch the object after closing"
             )
         if not closed_at_rest:  # fast: an object already resting in the hand needs no settle
             self._settle(s.settle_after_close_s)
-        self.n_fingers = len(g.fingers_in_contact(w.object))
+        self.n_fingers = len(self.touching())
         if self.n_fingers < 2:
             raise _TrialEnd(
                 "no_contact", f"{self.n_fingers} finger(s) touch the object after closing"
@@ -531,13 +577,12 @@ class _Run:
         self._settle(s.gravity_settle_s, watch_lost=True)
         # smooth (smoothstep) lift profile at an average of lift_speed_m_s
         n_lift = max(1, s.steps(s.lift_height_m / s.lift_speed_m_s))
-        tracker: list[NDArray[np.float64]] = []
-        every = s.lost_check_every_steps
+        tracker = []
         for i in range(1, n_lift + 1):
             u = i / n_lift
             T = T_w2g.copy()
             T[2, 3] += s.lift_height_m * (3 * u * u - 2 * u * u * u)
-            g.move_mount(T)
+            g.move_mount(T, max_force_n=MOUNT_FORCE_N)
             self.step()
             self._maybe_lost(i)
             # the smoothstep's acceleration is largest at the start and decreases throughout:
@@ -671,7 +716,7 @@ def run_trial(
         return _error(f"bad input: {exc}", t0, settings.protocol)
     own_world = settings.protocol == "reference"
     if own_world:
-        world = PhysicsWorld(mesh, gripper, settings.physics)
+        world = PhysicsWorld(mesh, gripper, settings.physics, name=mesh_name(mesh))
     elif world is None:
         world = get_world(mesh, gripper, settings)
     record = record or on_frame is not None

@@ -5,7 +5,8 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from dataclasses import replace
+import time
+from dataclasses import asdict, replace
 
 import numpy as np
 import pytest
@@ -91,10 +92,14 @@ def test_grasp_beside_the_object_is_no_contact(grippers_dir):
 
 def test_tcp_inside_the_object_is_collision(grippers_dir):
     spec = get_gripper("franka", grippers_dir=grippers_dir)
-    # the TCP pushed 10 cm down through the box: the palm ends inside it
-    r = run_trial(spec, _box_for(spec), np.eye(4), _top_grasp((0.0, 0.0, -0.10)), 0.047)
+    # the TCP at the centre of a box wider than the opening: the fingers hit it on the way in
+    wide = trimesh.creation.box(extents=[2.0 * spec.max_width_m, 0.05, 0.08])
+    r = run_trial(spec, wide, np.eye(4), _top_grasp(), spec.max_width_m)
     assert (r.outcome, r.phase, r.n_steps) == ("collision", "approach", 0)
     assert "penetrates" in r.reason
+    # the TCP pushed 10 cm down through a graspable box: the palm ends inside it
+    r = run_trial(spec, _box_for(spec), np.eye(4), _top_grasp((0.0, 0.0, -0.10)), 0.047)
+    assert (r.outcome, r.phase, r.n_steps) == ("collision", "approach", 0)
 
 
 @pytest.mark.parametrize("name", ["robotiq_2f_85", "wsg_32"])
@@ -235,16 +240,14 @@ def test_bad_inputs_give_error_with_reason(grippers_dir):
         convex_decomposition(trimesh.Trimesh(), name="empty.ply")
 
 
-def test_blow_up_is_error_and_the_batch_goes_on(grippers_dir, monkeypatch):
-    """A physics blow-up (object faster than tol.explode_speed_m_s) ends the trial as ``error``
+def test_blow_up_is_error_and_the_batch_goes_on(grippers_dir):
+    """A physics blow-up (object faster than ``explode_speed_m_s``) ends the trial as ``error``
     with its reason; a batch keeps going. A real blow-up cannot be provoked reliably, so the
     threshold is lowered until the first push of the closing fingers counts as one."""
-    import graspbench_core.trial as trial_mod
-
     spec = get_gripper("robotiq_2f_85", grippers_dir=grippers_dir)
     box = _box_for(spec)
-    monkeypatch.setattr(trial_mod, "tol", replace(tol, explode_speed_m_s=1e-4))
-    r = run_trial(spec, box, np.eye(4), _top_grasp(), 0.05)
+    touchy = TrialSettings(explode_speed_m_s=1e-4)
+    r = run_trial(spec, box, np.eye(4), _top_grasp(), 0.05, settings=touchy)
     assert (r.outcome, r.phase) == ("error", "close") and "blow-up" in r.reason
     grasps = GraspSet(
         T_o2g=np.stack([_top_grasp(), _top_grasp((0.0, 0.1, 0.0))]),
@@ -253,9 +256,8 @@ def test_blow_up_is_error_and_the_batch_goes_on(grippers_dir, monkeypatch):
         gripper=spec.name,
         mesh_hash=mesh_content_hash(box),
     )
-    lib = build_library(box, spec, grasps)
+    lib = build_library(box, spec, grasps, settings=touchy)
     assert lib.outcomes == ("error", "no_contact") and lib.S_gen == 0.0
-    monkeypatch.undo()
     assert build_library(box, spec, grasps).outcomes == ("success", "no_contact")
 
 
@@ -323,7 +325,7 @@ def test_cli_trial_json_and_record(tmp_path, grippers_dir):
         text=True,
         check=True,
     )
-    d = json.loads(out.stdout.strip().splitlines()[-1])
+    d = json.loads(out.stdout)  # all of stdout is the one JSON object
     assert d["outcome"] == "success" and d["grasp_id"] == 0 and d["n_steps"] > 0
     rec = json.loads((tmp_path / "rec.json").read_text())
     assert rec["format"] == "graspbench.TrialRecording" and len(rec["t_s"]) > 10
@@ -372,3 +374,54 @@ def test_a_trial_does_not_depend_on_the_trials_before_it(name, n, ids, ycbv_dir,
     assert forward == fresh
     assert backward == fresh
     assert len({v[0] for v in fresh.values()}) >= 2, "the candidates should not all end alike"
+
+
+def test_a_flat_mesh_is_a_clear_error_and_the_batch_goes_on(grippers_dir, tmp_path):
+    """A planar mesh has no volume: V-HACD would not return on it, so it is refused up front,
+    naming the file, and every trial of a batch on it ends as ``error`` at once."""
+    square = trimesh.Trimesh(
+        vertices=[[0, 0, 0], [0.05, 0, 0], [0.05, 0.05, 0], [0, 0.05, 0]],
+        faces=[[0, 1, 2], [0, 2, 3]],
+    )
+    path = tmp_path / "flat.ply"
+    square.export(path)
+    flat = load_object_mesh(path, file_units="m")
+    with pytest.raises(ValueError, match=r"flat.ply: the mesh is flat \(0 mm thick"):
+        convex_decomposition(flat, name=str(path))
+    spec = get_gripper("franka", grippers_dir=grippers_dir)
+    grasps = GraspSet(
+        T_o2g=np.stack([_top_grasp(), _top_grasp((0.0, 0.01, 0.0))]),
+        width_m=np.array([0.03, 0.03]),
+        contacts_m=np.zeros((2, 2, 3)),
+        gripper=spec.name,
+        mesh_hash=mesh_content_hash(flat),
+    )
+    t0 = time.perf_counter()
+    lib = build_library(flat, spec, grasps)
+    assert time.perf_counter() - t0 < 10.0  # refused, not decomposed
+    assert lib.outcomes == ("error", "error")
+    assert all("flat.ply: the mesh is flat" in r.reason for r in lib.results)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("solver_iterations", 0, "an integer >= 1"),
+        ("lost_check_every_steps", 0, "an integer >= 1"),
+        ("hold_time_s", -1.0, "a number >= 0"),
+        ("lift_height_m", float("nan"), "a number >= 0"),
+        ("slip_translation_m", 0.0, "a positive number"),
+        ("contact_distance_m", -1e-3, "a positive number"),
+    ],
+)
+def test_trial_settings_refuse_bad_values(field, value, message):
+    with pytest.raises(ValueError, match=rf"TrialSettings.{field}: expected {message}"):
+        TrialSettings(**{field: value})
+
+
+def test_trial_tolerances_are_settings_with_the_tolerances_as_defaults():
+    s = TrialSettings()
+    for name in ("contact_distance_m", "penetration_depth_m", "slip_translation_m"):
+        assert getattr(s, name) == getattr(tol, name)
+    loose = TrialSettings(slip_translation_m=0.5)
+    assert loose != s and asdict(loose)["slip_translation_m"] == 0.5
