@@ -172,6 +172,22 @@ def test_scenes_rest_on_the_table_without_interpenetration(demo: Path) -> None:
                     assert d.max() < 1e-3
 
 
+def test_settled_poses_are_at_rest_without_rolling_friction(demo: Path, proxies) -> None:
+    """Re-simulated for 1 s with PyBullet's default rolling friction (0), nothing moves: the poses
+    are real rest poses, not ones held up by friction torques."""
+    from graspbench_core.demo.scenes import SceneObject, settle_drift_m
+
+    ds = BopDataset(demo, split="test")
+    drifts = []
+    for sid in ds.scene_ids():
+        objs = [SceneObject(x.obj_id, x.T_w2c @ x.T_c2o_gt) for x in ds.image_instances(sid, 1)]
+        drift_mm = settle_drift_m(proxies, objs, seconds=1.0, rolling_friction=0.0) * 1000
+        assert drift_mm.shape == (len(objs),)
+        drifts += list(drift_mm)
+        assert np.all(drift_mm < 3.0), (sid, [o.obj_id for o in objs], drift_mm)
+    assert len(drifts) >= 9
+
+
 def test_reconstructions_have_the_intended_chamfer(demo: Path, proxies) -> None:
     med = {}
     for m in METHODS:

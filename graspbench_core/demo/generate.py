@@ -246,8 +246,10 @@ def write_dataset(
             "No images are included: scene_gt_info comes from segmentation masks rendered "
             "with PyBullet's TinyRenderer at reduced resolution (counts scaled back up); "
             "px_count_valid equals px_count_all (there is no depth image).",
-            "Object poses were settled in PyBullet with each object's convex hull; objects "
-            "rest about 1 mm above the table plane (the engine's collision margin).",
+            "Object poses were settled in PyBullet with each object's convex hull and no "
+            "rolling or spinning friction, and kept only once they stayed put for 1 s "
+            "undamped (real rest poses); objects rest about 1 mm above the table plane (the "
+            "engine's collision margin).",
             "recon/<method>/models_info.json: bounding box and diameter of the "
             "reconstruction itself, symmetries of the GT object it reconstructs.",
             "Estimates are synthetic: drawn around the GT poses with the error models in "

@@ -1,10 +1,12 @@
 """Demo table scenes: 3-6 proxies dropped on a plane and settled in PyBullet, seen by cameras.
 
 World frame: the table is the plane ``z = 0``, gravity ``-z``. Objects are dropped from random
-orientations at separated spots and simulated until they rest, so their poses are physically
-plausible and non-penetrating. Collision shapes are each object's convex hull: exact for resting
-on the plane (plane contact only involves the hull) and conservative between objects (a hull
-contains its mesh, so hulls that do not overlap mean meshes that do not either).
+orientations at separated spots and simulated until they rest (no rolling friction; whatever
+still rolls after 5 s is damped, then every pose must stay put for 1 s undamped, else the scene
+is dropped again), so their poses are physically plausible and non-penetrating. Collision
+shapes are each object's convex hull: exact for resting on the plane (plane contact only
+involves the hull) and conservative between objects (a hull contains its mesh, so hulls that do
+not overlap mean meshes that do not either).
 
 Cameras use the YCB-V intrinsics (640 x 480) and look at the scene from a ring of viewpoints.
 Visibility statistics (``scene_gt_info``) come from PyBullet's TinyRenderer segmentation masks.
@@ -13,11 +15,12 @@ Visibility statistics (``scene_gt_info``) come from PyBullet's TinyRenderer segm
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pybullet
+import trimesh
 from scipy import ndimage
 
 from ..transforms import invert, make_transform, pose_from_pybullet, pose_to_pybullet
@@ -32,6 +35,7 @@ __all__ = [
     "look_at_T_w2c",
     "make_scenes",
     "penetration_depth_m",
+    "settle_drift_m",
 ]
 
 log = logging.getLogger(__name__)
@@ -169,18 +173,106 @@ def _render_seg(client: int, T_w2c: np.ndarray, downscale: int) -> np.ndarray:
     return np.asarray(out[4], dtype=np.int64).reshape(h, w)
 
 
-def _settle_scene(
-    client: int,
-    proxies: Mapping[int, ProxyObject],
-    ids: list[int],
-    rng: np.random.Generator,
-) -> tuple[list[int], list[np.ndarray], float]:
+_ROLLING_FRICTION = 0.0
+"""Rolling friction (PyBullet's is a lever arm, metres): none, PyBullet's default.
+
+A real one is about 1e-4 m at most; 0.01 (used before) held objects in poses that are not at
+rest (a bottle tilted with its centre of mass outside its support)."""
+_SPINNING_FRICTION = 0.0
+_CHECK_EVERY = 60
+_REST_MOVE_M = 5e-4
+"""At rest: no bounding-box corner moves more than this in ``_CHECK_EVERY`` steps (0.25 s)."""
+_LINEAR_DAMPING = 0.05
+_ANGULAR_DAMPING = 0.2
+_FREE_STEPS = 1200
+"""5 s of free settling per drop."""
+_DAMPED_STEPS = 480
+"""Then up to 2 s with strong damping (velocities x 0.1 per second) for whatever still rolls."""
+_CHECK_STEPS = 240
+"""Then 1 s undamped: the pose must stay at rest on its own (moves less than _REST_DRIFT_M)."""
+_REST_DRIFT_M = 1e-3
+_MAX_DROPS = 3
+"""Drops (new random orientations) tried before a scene that will not come to rest is kept."""
+
+
+def _add_plane(client: int) -> int:
     pybullet.resetSimulation(physicsClientId=client)
     pybullet.setGravity(0, 0, -9.81, physicsClientId=client)
     pybullet.setTimeStep(_DT, physicsClientId=client)
     plane_shape = pybullet.createCollisionShape(pybullet.GEOM_PLANE, physicsClientId=client)
     plane = pybullet.createMultiBody(0.0, plane_shape, physicsClientId=client)
     pybullet.changeDynamics(plane, -1, lateralFriction=0.8, physicsClientId=client)
+    return plane
+
+
+def _add_body(
+    client: int, proxy: ProxyObject, T_w2o: np.ndarray, *, rolling_friction: float
+) -> int:
+    """The proxy (convex-hull collision shape, mesh visual) with its model frame at ``T_w2o``."""
+    mesh = proxy.mesh
+    col = pybullet.createCollisionShape(
+        pybullet.GEOM_MESH, vertices=mesh.convex_hull.vertices.tolist(), physicsClientId=client
+    )
+    vis = pybullet.createVisualShape(
+        pybullet.GEOM_MESH,
+        vertices=mesh.vertices.tolist(),
+        indices=mesh.faces.ravel().tolist(),
+        physicsClientId=client,
+    )
+    pos, orn = pose_to_pybullet(T_w2o)
+    body = pybullet.createMultiBody(
+        baseMass=max(0.02, mesh.volume * _DENSITY_KG_M3),
+        baseCollisionShapeIndex=col,
+        baseVisualShapeIndex=vis,
+        basePosition=pos,
+        baseOrientation=orn,
+        baseInertialFramePosition=mesh.center_mass.tolist(),
+        physicsClientId=client,
+    )
+    pybullet.changeDynamics(
+        body,
+        -1,
+        lateralFriction=0.7,
+        rollingFriction=rolling_friction,
+        spinningFriction=min(rolling_friction, _SPINNING_FRICTION),
+        restitution=0.0,
+        linearDamping=_LINEAR_DAMPING,
+        angularDamping=_ANGULAR_DAMPING,
+        physicsClientId=client,
+    )
+    return body
+
+
+def _model_poses(
+    client: int, proxies: Mapping[int, ProxyObject], ids: list[int], bodies: list[int]
+) -> list[np.ndarray]:
+    poses = []
+    for b, i in zip(bodies, ids, strict=True):
+        # PyBullet reports the pose of the inertial frame (centre of mass), not the link frame
+        pos, orn = pybullet.getBasePositionAndOrientation(b, physicsClientId=client)
+        T_w2com = pose_from_pybullet(pos, orn)
+        poses.append(T_w2com @ make_transform(None, -proxies[i].mesh.center_mass))
+    return poses
+
+
+def _corners_w(client: int, bodies: list[int], corners_com: list[np.ndarray]) -> np.ndarray:
+    """(N, 8, 3) world positions of each body's bounding-box corners."""
+    out = []
+    for body, c in zip(bodies, corners_com, strict=True):
+        pos, orn = pybullet.getBasePositionAndOrientation(body, physicsClientId=client)
+        T = pose_from_pybullet(pos, orn)
+        out.append(c @ T[:3, :3].T + T[:3, 3])
+    return np.asarray(out)
+
+
+def _drop(
+    client: int,
+    proxies: Mapping[int, ProxyObject],
+    ids: list[int],
+    rng: np.random.Generator,
+) -> tuple[list[int], int, bool]:
+    """Drop ``ids`` at separated spots and settle them; returns bodies, plane, at rest."""
+    plane = _add_plane(client)
     radii = [proxies[i].diameter_m / 2.0 for i in ids]
     spots: list[np.ndarray] = []
     area = 0.6 * float(np.sqrt(np.sum(np.square(radii))))  # grows below when crowded
@@ -196,54 +288,115 @@ def _settle_scene(
         spots.append(xy)
     bodies = []
     for i, xy, r in zip(ids, spots, radii, strict=True):
-        mesh = proxies[i].mesh
-        hull = mesh.convex_hull
-        col = pybullet.createCollisionShape(
-            pybullet.GEOM_MESH, vertices=hull.vertices.tolist(), physicsClientId=client
-        )
-        vis = pybullet.createVisualShape(
-            pybullet.GEOM_MESH,
-            vertices=mesh.vertices.tolist(),
-            indices=mesh.faces.ravel().tolist(),
-            physicsClientId=client,
-        )
-        R = _random_rotation(rng)
-        pos, orn = pose_to_pybullet(make_transform(R, [xy[0], xy[1], r + 0.005]))
-        body = pybullet.createMultiBody(
-            baseMass=max(0.02, mesh.volume * _DENSITY_KG_M3),
-            baseCollisionShapeIndex=col,
-            baseVisualShapeIndex=vis,
-            basePosition=pos,
-            baseOrientation=orn,
-            baseInertialFramePosition=mesh.center_mass.tolist(),
-            physicsClientId=client,
-        )
-        pybullet.changeDynamics(
-            body,
-            -1,
-            lateralFriction=0.7,
-            rollingFriction=0.01,
-            spinningFriction=0.002,
-            restitution=0.0,
-            linearDamping=0.05,
-            angularDamping=0.2,
-            physicsClientId=client,
-        )
-        bodies.append(body)
-    for step in range(1, 2401):
+        T = make_transform(_random_rotation(rng), [xy[0], xy[1], r + 0.005])
+        bodies.append(_add_body(client, proxies[i], T, rolling_friction=_ROLLING_FRICTION))
+    corners_com = [
+        trimesh.bounds.corners(proxies[i].mesh.bounds) - proxies[i].mesh.center_mass for i in ids
+    ]
+    if not _run_until_rest(client, bodies, corners_com, _FREE_STEPS, min_steps=240):
+        # still rolling or rocking: damp the motion away (a can on its side stops where it is)
+        for body in bodies:
+            pybullet.changeDynamics(
+                body, -1, linearDamping=0.9, angularDamping=0.9, physicsClientId=client
+            )
+        _run_until_rest(client, bodies, corners_com, _DAMPED_STEPS, min_steps=0)
+        for body in bodies:
+            pybullet.changeDynamics(
+                body,
+                -1,
+                linearDamping=_LINEAR_DAMPING,
+                angularDamping=_ANGULAR_DAMPING,
+                physicsClientId=client,
+            )
+    # the pose must be a real rest, not one held by damping: 1 s more, undamped
+    before = _corners_w(client, bodies, corners_com)
+    for _ in range(_CHECK_STEPS):
         pybullet.stepSimulation(physicsClientId=client)
-        if step % 60 == 0 and step >= 240:
-            vel = [pybullet.getBaseVelocity(b, physicsClientId=client) for b in bodies]
-            if all(np.linalg.norm(v) < 2e-3 and np.linalg.norm(w) < 2e-2 for v, w in vel):
-                break
-    poses = []
-    for b, i in zip(bodies, ids, strict=True):
-        # PyBullet reports the pose of the inertial frame (centre of mass), not the link frame
-        pos, orn = pybullet.getBasePositionAndOrientation(b, physicsClientId=client)
-        T_w2com = pose_from_pybullet(pos, orn)
-        poses.append(T_w2com @ make_transform(None, -proxies[i].mesh.center_mass))
+    moved = float(np.max(np.linalg.norm(_corners_w(client, bodies, corners_com) - before, axis=-1)))
+    return bodies, plane, moved < _REST_DRIFT_M
+
+
+def _run_until_rest(
+    client: int, bodies: list[int], corners_com: list[np.ndarray], max_steps: int, *, min_steps: int
+) -> bool:
+    """Step until no bounding-box corner of any body moves more than ``_REST_MOVE_M`` between
+    two checks ``_CHECK_EVERY`` steps apart, twice in a row. Displacement over a window, not the
+    instantaneous velocity: the engine's contacts jitter by millimetres per second in place."""
+    resting, prev = 0, _corners_w(client, bodies, corners_com)
+    for step in range(1, max_steps + 1):
+        pybullet.stepSimulation(physicsClientId=client)
+        if step % _CHECK_EVERY == 0:
+            now = _corners_w(client, bodies, corners_com)
+            moved = float(np.max(np.linalg.norm(now - prev, axis=-1)))
+            prev = now
+            resting = resting + 1 if moved < _REST_MOVE_M and step >= min_steps else 0
+            if resting >= 2:
+                return True
+    return False
+
+
+def _settle_scene(
+    client: int,
+    proxies: Mapping[int, ProxyObject],
+    ids: list[int],
+    rng: np.random.Generator,
+    scene_id: int,
+) -> tuple[list[int], list[np.ndarray], float]:
+    for attempt in range(1, _MAX_DROPS + 1):
+        bodies, plane, at_rest = _drop(client, proxies, ids, rng)
+        if at_rest:
+            log.debug("scene %d: at rest (drop %d)", scene_id, attempt)
+            break
+        log.info("scene %d: drop %d did not come to rest; dropping again", scene_id, attempt)
+    else:
+        log.warning(
+            "scene %d (objects %s): not at rest after %d drops; keeping the last",
+            scene_id,
+            ids,
+            _MAX_DROPS,
+        )
+    poses = _model_poses(client, proxies, ids, bodies)
     depth = penetration_depth_m(client, bodies, plane)
     return bodies, poses, depth
+
+
+def settle_drift_m(
+    proxies: Mapping[int, ProxyObject],
+    objects: Sequence[SceneObject],
+    *,
+    seconds: float = 1.0,
+    rolling_friction: float = 0.0,
+) -> np.ndarray:
+    """How far (metres) each of ``objects`` moves when its scene is simulated for ``seconds``.
+
+    The objects are placed at their poses on the table with ``rolling_friction`` (0: PyBullet's
+    default) and the largest displacement of its bounding-box corners
+    is returned per object, (N,). Settled scenes should barely move.
+    """
+    client = pybullet.connect(pybullet.DIRECT)
+    try:
+        _add_plane(client)
+        ids = [o.obj_id for o in objects]
+        bodies = [
+            _add_body(client, proxies[o.obj_id], o.T_w2o, rolling_friction=rolling_friction)
+            for o in objects
+        ]
+        for b, o in zip(bodies, objects, strict=True):  # exactly there (reset: the COM pose)
+            T_w2com = o.T_w2o @ make_transform(None, proxies[o.obj_id].mesh.center_mass)
+            pos, orn = pose_to_pybullet(T_w2com)
+            pybullet.resetBasePositionAndOrientation(b, pos, orn, physicsClientId=client)
+        for _ in range(round(seconds / _DT)):
+            pybullet.stepSimulation(physicsClientId=client)
+        after = _model_poses(client, proxies, ids, bodies)
+        drift = []
+        for o, T in zip(objects, after, strict=True):
+            corners = trimesh.bounds.corners(proxies[o.obj_id].mesh.bounds)
+            a = corners @ o.T_w2o[:3, :3].T + o.T_w2o[:3, 3]
+            b = corners @ T[:3, :3].T + T[:3, 3]
+            drift.append(float(np.max(np.linalg.norm(a - b, axis=1))))
+        return np.asarray(drift)
+    finally:
+        pybullet.disconnect(physicsClientId=client)
 
 
 def make_scenes(
@@ -267,7 +420,7 @@ def make_scenes(
     try:
         scenes = []
         for s, scene_ids in enumerate(_assign_objects(ids, n_scenes, rng), start=1):
-            bodies, poses, depth = _settle_scene(client, proxies, scene_ids, rng)
+            bodies, poses, depth = _settle_scene(client, proxies, scene_ids, rng, s)
             centre = np.mean([T[:2, 3] for T in poses], axis=0)
             reach = max(
                 np.linalg.norm(T[:2, 3] - centre) + proxies[i].diameter_m / 2
