@@ -131,7 +131,8 @@ class ExperimentConfig:
     objects: tuple[int, ...]
     grippers: tuple[str, ...]
     gripper_assets: Path | None
-    """Gripper asset folder (``<folder>/<gripper>/model.urdf``), None for the default lookup."""
+    """Gripper asset folder holding every configured gripper (``<folder>/<gripper>/model.urdf``),
+    None for the default lookup (``$GRASPBENCH_GRIPPERS``, else the embedded default models)."""
     mesh_sources: tuple[MeshSource, ...]
     """``gt`` first, then the reconstructions in file order."""
     estimators: tuple[EstimatorSpec, ...]
@@ -411,14 +412,17 @@ def load_config(path: str | Path) -> ExperimentConfig:
         gripper_assets = ld.existing_dir(
             ld.string(data, "gripper_assets"), "gripper_assets", "gripper asset folder"
         )
-        for g in grippers:
-            if not (gripper_assets / g / "model.urdf").is_file():
-                log.warning(
-                    "%s: gripper_assets %s has no %s/model.urdf; the default model is used",
-                    path,
-                    gripper_assets,
-                    g,
-                )
+        missing = [g for g in grippers if not (gripper_assets / g / "model.urdf").is_file()]
+        if missing:
+            # get_gripper(name, grippers_dir=...) has no fallback: say so before any work
+            raise ld.error(
+                "gripper_assets",
+                f"gripper asset folder {gripper_assets} has no model for "
+                f"{', '.join(missing)} (expected "
+                f"{', '.join(str(gripper_assets / g / 'model.urdf') for g in missing)}); add "
+                "the model folders, or drop gripper_assets to use the embedded default models "
+                "for every gripper",
+            )
 
     sources = ld.table(data, "mesh_sources")
     if "gt" not in sources:
