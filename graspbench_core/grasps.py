@@ -8,21 +8,27 @@ and ``contacts_m[i, 1]`` on the ``+x`` side, so
 
 This module owns the ``.npz`` format (write, read, check). Keys:
 
-======================  ===============  ==================================================
-key                     dtype / shape    meaning
-======================  ===============  ==================================================
-``format``              str              ``"graspbench.GraspSet"``
-``format_version``      int64 ()         ``1``
-``T_o2g``               float64 (N,4,4)  TCP poses in the object frame, metres
-``width_m``             float64 (N,)     jaw width at the two contacts, metres
-``contacts_m``          float64 (N,2,3)  contact points in the object frame, metres
-``gripper``             str              gripper registry name
-``mesh_hash``           str              :func:`graspbench_core.meshes.mesh_content_hash`
-``mesh_source``         str              where the mesh came from (path), may be empty
-``seed``                int64 ()         the seed, or ``-1`` when none was given
-``params_json``         str              JSON object: the sampling parameters used
-``counts_json``         str              JSON object: kept / rejected counts by reason
-======================  ===============  ==================================================
+========================  ===============  ==================================================
+key                       dtype / shape    meaning
+========================  ===============  ==================================================
+``format``                str              ``"graspbench.GraspSet"``
+``format_version``        int64 ()         ``2`` (version 1 files are read too, see below)
+``T_o2g``                 float64 (N,4,4)  TCP poses in the object frame, metres
+``width_m``               float64 (N,)     jaw width at the two contacts, metres
+``contacts_m``            float64 (N,2,3)  contact points in the object frame, metres
+``gripper``               str              gripper registry name
+``gripper_model_source``  str              ``real`` / ``packaged`` / ``approximate`` (v2)
+``gripper_urdf_hash``     str              ``GripperSpec.urdf_hash`` of the model (v2)
+``mesh_hash``             str              :func:`graspbench_core.meshes.mesh_content_hash`
+``mesh_source``           str              where the mesh came from (path), may be empty
+``seed``                  int64 ()         the seed, or ``-1`` when none was given
+``params_json``           str              JSON object: the sampling parameters used
+``counts_json``           str              JSON object: kept / rejected counts by reason
+========================  ===============  ==================================================
+
+Version 1 files (written before the gripper model was recorded) lack the two ``gripper_*``
+model keys: they are read with both as ``""`` (unknown), and a caller that needs the model (the
+runner reusing a cached candidate set) refuses them with a message that says so.
 """
 
 from __future__ import annotations
@@ -44,8 +50,12 @@ __all__ = ["GRASPSET_FORMAT", "GRASPSET_FORMAT_VERSION", "GraspSet", "load_grasp
 
 GRASPSET_FORMAT = "graspbench.GraspSet"
 """Value of the ``format`` key of a grasp-set ``.npz`` file."""
-GRASPSET_FORMAT_VERSION = 1
-"""Current value of the ``format_version`` key."""
+GRASPSET_FORMAT_VERSION = 2
+"""Current value of the ``format_version`` key (written; versions 1 and 2 are read)."""
+_READABLE_VERSIONS = (1, 2)
+MODEL_SOURCES: tuple[str, ...] = ("real", "packaged", "approximate")
+"""Values of ``GraspSet.gripper_model_source`` (besides ``""``, unknown)."""
+_V2_KEYS = ("gripper_model_source", "gripper_urdf_hash")
 
 _REQUIRED_KEYS = (
     "format",
@@ -99,6 +109,11 @@ class GraspSet:
     """Candidates kept and rejected, by reason (see :mod:`graspbench_core.sampling`)."""
     mesh_source: str = ""
     """Where the mesh came from (a path), for provenance; may be empty."""
+    gripper_model_source: str = ""
+    """The gripper model the grasps were sampled for: ``real``, ``packaged`` or ``approximate``
+    (``GripperSpec.model_source``); ``""`` unknown (a version 1 file, or not given)."""
+    gripper_urdf_hash: str = ""
+    """``GripperSpec.urdf_hash`` of that model (which URDF exactly); ``""`` unknown."""
 
     def __post_init__(self) -> None:
         T = _frozen_array(self.T_o2g, (4, 4), "T_o2g")
@@ -111,6 +126,15 @@ class GraspSet:
             )
         if not isinstance(self.gripper, str) or not self.gripper:
             raise ValueError(f"GraspSet.gripper: expected a gripper name, got {self.gripper!r}")
+        if self.gripper_model_source not in ("", *MODEL_SOURCES):
+            raise ValueError(
+                f"GraspSet.gripper_model_source: expected one of {', '.join(MODEL_SOURCES)} (or "
+                f"'' for unknown), got {self.gripper_model_source!r}"
+            )
+        if not isinstance(self.gripper_urdf_hash, str):
+            raise ValueError(
+                f"GraspSet.gripper_urdf_hash: expected a string, got {self.gripper_urdf_hash!r}"
+            )
         object.__setattr__(self, "T_o2g", T)
         object.__setattr__(self, "width_m", w)
         object.__setattr__(self, "contacts_m", c)
@@ -140,7 +164,7 @@ class GraspSet:
     def select(self, index: ArrayLike) -> GraspSet:
         """A new set with the grasps at ``index`` (int indices or a boolean mask of length N).
 
-        Metadata (gripper, mesh hash, seed, params, counts) is kept unchanged.
+        Metadata (gripper and its model, mesh hash, seed, params, counts) is kept unchanged.
         """
         idx = np.asarray(index)
         if idx.dtype == bool and idx.shape != (len(self),):
@@ -155,6 +179,8 @@ class GraspSet:
             params=self.params,
             counts=self.counts,
             mesh_source=self.mesh_source,
+            gripper_model_source=self.gripper_model_source,
+            gripper_urdf_hash=self.gripper_urdf_hash,
         )
 
     def save(self, path: str | Path) -> Path:
@@ -185,6 +211,8 @@ def save_grasps(grasps: GraspSet, path: str | Path) -> Path:
         width_m=grasps.width_m,
         contacts_m=grasps.contacts_m,
         gripper=np.array(grasps.gripper),
+        gripper_model_source=np.array(grasps.gripper_model_source),
+        gripper_urdf_hash=np.array(grasps.gripper_urdf_hash),
         mesh_hash=np.array(grasps.mesh_hash),
         mesh_source=np.array(grasps.mesh_source),
         seed=np.array(-1 if grasps.seed is None else grasps.seed, dtype=np.int64),
@@ -253,10 +281,22 @@ def load_grasps(path: str | Path) -> GraspSet:
     version = data["format_version"]
     if version.shape != () or version.dtype.kind not in "iu":
         raise ValueError(f"{path}: key 'format_version' must be an integer scalar")
-    if int(version) != GRASPSET_FORMAT_VERSION:
+    if int(version) not in _READABLE_VERSIONS:
         raise ValueError(
-            f"{path}: key 'format_version' is {int(version)}, this graspbench reads version "
-            f"{GRASPSET_FORMAT_VERSION}"
+            f"{path}: key 'format_version' is {int(version)}, this graspbench reads versions "
+            f"{', '.join(str(v) for v in _READABLE_VERSIONS)}"
+        )
+    if int(version) >= 2:
+        missing = [k for k in _V2_KEYS if k not in data]
+        if missing:
+            raise ValueError(
+                f"{path}: format_version {int(version)} file lacks key(s) {', '.join(missing)}"
+            )
+    model = {k: _str_key(data, k, path) if k in data else "" for k in _V2_KEYS}
+    if model["gripper_model_source"] not in ("", *MODEL_SOURCES):
+        raise ValueError(
+            f"{path}: key 'gripper_model_source' is {model['gripper_model_source']!r}, expected "
+            f"one of {', '.join(MODEL_SOURCES)}"
         )
     shapes = {"T_o2g": (4, 4), "width_m": (), "contacts_m": (2, 3)}
     arrays: dict[str, np.ndarray] = {}
@@ -288,4 +328,5 @@ def load_grasps(path: str | Path) -> GraspSet:
         seed=None if seed_v < 0 else seed_v,
         params=_json_key(data, "params_json", path),
         counts={k: int(v) for k, v in _json_key(data, "counts_json", path).items()},
+        **model,
     )

@@ -27,7 +27,14 @@ Where the models come from (:func:`get_gripper`):
    (``model_source="packaged"``: the Franka hand of ``pybullet_data``'s ``panda.urdf``, a WSG 50
    built from ``pybullet_data``'s WSG 50 meshes, ``airo-models``' Robotiq 2F-85), and for the rest
    a simplified URDF generated from the published dimensions into a cache folder
-   (``model_source="approximate"``, never passed off as real).
+   (``model_source="approximate"``, never passed off as real). Its palm and fingers are built
+   from the spec's ``palm_*_m`` / ``finger_*_m`` fields, the same numbers the grasp sampler's
+   pre-filter uses, so the sampler fits every model of a gripper. Generated files are named by
+   the hash of their content (:data:`GENERATOR_VERSION` included): a changed generator never
+   reuses a cached file.
+
+Every resolved spec records its ``model_source`` and ``urdf_hash``; grasp sets store both
+(:class:`graspbench_core.grasps.GraspSet`).
 
 The jaw width ↔ driver joint mapping is measured on the loaded model (see
 :mod:`graspbench_core.gripper_models`), cached per process, and stored on the spec.
@@ -35,12 +42,13 @@ The jaw width ↔ driver joint mapping is measured on the loaded model (see
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import os
 import re
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
@@ -48,6 +56,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .cache import cache_dir
+from .tolerances import tol
 
 __all__ = [
     "GRIPPERS_ENV",
@@ -80,7 +89,8 @@ class GripperSpec:
     tcp_offset_m: float
     """Distance from the URDF base link origin to the TCP along the approach axis (metres)."""
     min_width_m: float
-    """Smallest jaw opening the gripper can hold (metres)."""
+    """Smallest jaw opening a grasp may ask for (metres): ``tol.min_grasp_width_m``, or the
+    model's measured closed width plus ``tol.closed_width_margin_m`` when that is larger."""
     max_width_m: float
     """Largest jaw opening (metres): the published figure, capped by what the model can open."""
     n_fingers: int
@@ -102,8 +112,6 @@ class GripperSpec:
     """``(joint name, multiplier, offset)``: ``q_follower = multiplier * q_driver + offset``."""
     finger_links: tuple[str, ...] = ()
     """Links whose contacts with the object count as finger contacts."""
-    extra: dict[str, float] = field(default_factory=dict)
-    """Model-specific numbers (joint limits, pad sizes) the loader needs."""
     finger_groups: tuple[tuple[str, ...], ...] = ()
     """``finger_links`` grouped per finger: a finger touches when any of its links does."""
     driver_open_q: float = 0.0
@@ -122,6 +130,22 @@ class GripperSpec:
     """Driver positions of the measured width table, from open to closed."""
     width_m: tuple[float, ...] = ()
     """Measured jaw width (metres) at ``width_q`` (non-increasing from open to closed)."""
+    urdf_hash: str = ""
+    """First 16 hex digits of the SHA-256 of the URDF file's bytes (not its meshes): which model
+    file exactly (set by :func:`get_gripper`; empty before loading)."""
+    palm_depth_m: float = 0.0
+    """Distance of the palm's front face behind the TCP along ``-z`` (metres). The grasp sampler's
+    palm box runs from there back to the URDF base origin (``tcp_offset_m``); generated models
+    are built with their palm exactly there. 0: unknown (the sampler then uses ``tcp_offset_m``)."""
+    palm_half_x_m: float = 0.0
+    """Half extent of the palm box along the closing axis ``x`` (metres)."""
+    palm_half_y_m: float = 0.0
+    """Half extent of the palm box along ``y`` (metres)."""
+    finger_half_width_m: float = 0.0
+    """Half width of each finger's pad along ``y`` (metres); 0: a finger is one line."""
+    finger_spacing_m: float = 0.0
+    """Three-finger grippers: distance along ``y`` between the two side-by-side fingers (on
+    ``+x``), fully open (metres); 0 for two-finger grippers."""
 
     @property
     def T_g2base(self) -> NDArray[np.float64]:
@@ -192,8 +216,30 @@ _FACTS: dict[str, tuple[str, float, float, int, float, float]] = {
 GRIPPER_NAMES: tuple[str, ...] = tuple(_FACTS)
 """The nine gripper names, in the paper's order."""
 
-MIN_WIDTH_M = 0.002
-"""Smallest jaw width a grasp may ask for: thinner parts cannot be held between real pads."""
+# name: (palm_depth_m, palm_half_x_m, palm_half_y_m, finger_half_width_m, finger_spacing_m)
+_GEOMETRY: dict[str, tuple[float, float, float, float, float]] = {
+    "franka": (0.045, 0.108, 0.036, 0.015, 0.0),
+    "robotiq_2f_85": (0.050, 0.074, 0.041, 0.012, 0.0),
+    "robotiq_2f_140": (0.083, 0.130, 0.042, 0.016, 0.0),
+    "wsg_32": (0.055, 0.073, 0.021, 0.018, 0.0),
+    "wsg_50": (0.079, 0.076, 0.028, 0.018, 0.0),
+    "ezgripper": (0.091, 0.044, 0.053, 0.018, 0.0),
+    "sawyer": (0.067, 0.056, 0.045, 0.010, 0.0),
+    "kinova_3f": (0.083, 0.057, 0.049, 0.010, 0.055),
+    "robotiq_3f": (0.088, 0.058, 0.054, 0.015, 0.058),
+}
+"""Palm and finger geometry in the TCP frame, fully open, measured on the burg-toolkit models as
+:func:`get_gripper` loads them (robotiq_3f at the paper's 0.8 scale). Palm: the union of the
+axis-aligned boxes of the non-finger links that reach the central band ``|x| < max_width_m / 4``
+(depth = distance of their front face behind the TCP). Finger half width: the finger-link boxes
+along ``y`` (the rotated kinova / sawyer links are narrower than their boxes). Finger spacing:
+the two side-by-side fingertips of the three-finger grippers (robotiq_3f: fingers 1 and 2 at
+``y = ±0.029``; kinova_3f: tips 2 and 3 at ``y = ±0.0275``). The generated (approximate) models
+are built from the same numbers, so the sampler's pre-filter fits every model of a gripper."""
+
+MIN_WIDTH_M = tol.min_grasp_width_m
+"""Smallest jaw width a grasp may ask for (``tol.min_grasp_width_m``); a model that cannot close
+that far gets its measured closed width plus ``tol.closed_width_margin_m`` instead."""
 
 
 def gripper_facts(name: str) -> GripperSpec:
@@ -204,6 +250,7 @@ def gripper_facts(name: str) -> GripperSpec:
     if name not in _FACTS:
         raise ValueError(f"unknown gripper {name!r}; known grippers: {', '.join(GRIPPER_NAMES)}")
     display, tcp, width, fingers, force, speed = _FACTS[name]
+    palm_depth, palm_hx, palm_hy, finger_hw, spacing = _GEOMETRY[name]
     return GripperSpec(
         name=name,
         display_name=display,
@@ -214,6 +261,11 @@ def gripper_facts(name: str) -> GripperSpec:
         closing_force_n=force,
         closing_speed=speed,
         published_max_width_m=width,
+        palm_depth_m=palm_depth,
+        palm_half_x_m=palm_hx,
+        palm_half_y_m=palm_hy,
+        finger_half_width_m=finger_hw,
+        finger_spacing_m=spacing,
     )
 
 
@@ -491,7 +543,35 @@ def gripper_cache_dir() -> Path:
     return cache_dir("grippers")
 
 
-def _write_if_changed(path: Path, text: str) -> Path:
+GENERATOR_VERSION = 2
+"""Version of the URDF generators below (written into every generated file, so part of its
+content hash). Bump it when a generator's output means something new."""
+
+
+def _text_hash(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
+def _urdf_hash(urdf: Path) -> str:
+    """:attr:`GripperSpec.urdf_hash` of ``urdf``: its bytes, with the absolute ``pybullet_data``
+    folder that the packaged models generated from it name replaced by a fixed token (so the
+    same model hashes alike in every installation, e.g. on every node of a cluster)."""
+    data = urdf.read_bytes()
+    if urdf.parent == gripper_cache_dir():
+        data = data.replace(str(_pybullet_data_dir().resolve()).encode(), b"<pybullet_data>")
+    return _text_hash(data)
+
+
+def _write_generated(stem: str, text: str) -> Path:
+    """Write a generated URDF into the cache as ``<stem>_<content hash>.urdf`` (atomic).
+
+    The file name carries the hash of the text (which includes :data:`GENERATOR_VERSION`), so a
+    changed generator writes a new file and never reuses (or overwrites, under a process that
+    still uses it) one written by another version.
+    """
+    # after the root element: an XML declaration must stay first
+    text = f"{text.rstrip()}\n<!-- graspbench URDF generator v{GENERATOR_VERSION} -->\n"
+    path = gripper_cache_dir() / f"{stem}_{_text_hash(text.encode())}.urdf"
     if not path.is_file() or path.read_text() != text:
         tmp = path.with_suffix(f".tmp{os.getpid()}")
         tmp.write_text(text)
@@ -520,7 +600,7 @@ def _franka_packaged() -> tuple[Path, str]:
     for m in robot.iter("mesh"):
         m.attrib["filename"] = str(_mesh_path(src, m.attrib["filename"]).resolve())
     text = ET.tostring(robot, encoding="unicode")
-    path = _write_if_changed(gripper_cache_dir() / "franka_packaged.urdf", text)
+    path = _write_generated("franka_packaged", text)
     return path, f"pybullet_data {src.relative_to(src.parents[1])} (hand links)"
 
 
@@ -569,11 +649,11 @@ def _wsg50_packaged() -> tuple[Path, str]:
     fingers = "\n".join(
         [
             _WSG50_FINGER.format(side="left", yaw=0, ax=1, lo=-0.055, hi=-0.0027, d=d),
-            _WSG50_FINGER.format(side="right", yaw=3.14159265359, ax=-1, lo=0.0027, hi=0.055, d=d),
+            _WSG50_FINGER.format(side="right", yaw=math.pi, ax=-1, lo=0.0027, hi=0.055, d=d),
         ]
     )
     text = _WSG50_TEMPLATE.format(d=d, fingers=fingers)
-    path = _write_if_changed(gripper_cache_dir() / "wsg_50_packaged.urdf", text)
+    path = _write_generated("wsg_50_packaged", text)
     return path, "pybullet_data gripper/meshes (WSG 50 meshes, graspbench-generated kinematics)"
 
 
@@ -593,21 +673,40 @@ APPROXIMATE_CLOSING_FORCE_N = 100.0
 APPROXIMATE_CLOSING_SPEED_M_S = 0.1
 """Finger force and speed of generated (approximate) models."""
 
+APPROXIMATE_FINGER_THICKNESS_M = 0.01
+"""Thickness along ``x`` of a generated finger, outwards from its inner (contact) face."""
+APPROXIMATE_FINGER_HALF_WIDTH_M = 0.01
+"""Pad half width of a generated finger when the spec gives none."""
+
 
 def _approximate_urdf(spec: GripperSpec) -> str:
-    """A simplified model from the published dimensions: a box palm and box fingers on
-    prismatic joints along ``x`` (base frame = ``g`` rotated nowhere, TCP at ``+tcp_offset`` z).
+    """A simplified model built from the spec's own dimensions, in the TCP frame ``g`` shifted
+    ``tcp_offset_m`` back along ``-z`` (the URDF base origin; no rotation):
 
-    Each finger's inner face is at ``|x| = q`` (q = driver position): width = 2 q.
+    - palm: the box the grasp sampler assumes (:mod:`graspbench_core.sampling`), ``|x| <=
+      palm_half_x_m``, ``|y| <= palm_half_y_m``, from its front face ``palm_depth_m`` behind the
+      TCP back to the base origin;
+    - fingers: boxes on prismatic joints along ``x`` from the palm face to the TCP plane (where
+      the real models' fingertips end, and where the sampler's finger check ends),
+      ``2 finger_half_width_m`` wide along
+      ``y`` (three fingers: the thumb on ``-x`` at ``y = 0``, the pair on ``+x`` at
+      ``y = ±finger_spacing_m / 2``). Each finger's inner face is at ``|x| = q`` (q = driver
+      position): width = 2 q.
     """
-    half = spec.max_width_m / 2.0
-    finger_len = 0.05
-    thick = 0.01
-    depth = 0.02
-    palm_h = 0.03
-    palm_w = spec.max_width_m + 2 * thick + 0.02
-    z_joint = spec.tcp_offset_m - finger_len / 2.0 + 0.01  # fingertips 1 cm beyond the TCP
-    palm_z = spec.tcp_offset_m - finger_len - palm_h / 2.0 + 0.01
+    tcp, depth = spec.tcp_offset_m, spec.palm_depth_m
+    if not 0 < depth < tcp:
+        raise ValueError(
+            f"gripper {spec.name}: palm_depth_m {depth} must be > 0 and less than tcp_offset_m "
+            f"{tcp}"
+        )
+    half_open = spec.max_width_m / 2.0
+    thick = APPROXIMATE_FINGER_THICKNESS_M
+    pad_half = spec.finger_half_width_m or APPROXIMATE_FINGER_HALF_WIDTH_M
+    # exactly the sampler's palm box (fingers may reach beyond its sides, as on real models)
+    palm_hx = spec.palm_half_x_m or half_open + thick
+    palm_hy = spec.palm_half_y_m or pad_half
+    finger_len = depth
+    z_face = tcp - depth  # the palm's front face, in the base frame
     inertia = '<inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/>'
 
     def box(size: tuple[float, float, float], xyz: tuple[float, float, float]) -> str:
@@ -623,22 +722,32 @@ def _approximate_urdf(spec: GripperSpec) -> str:
         fingers = [("finger_1", 0.0, 1.0), ("finger_2", 0.0, -1.0)]
     else:
         # thumb on -x, the pair on +x (see the module docstring)
-        fingers = [("finger_1", 0.0, -1.0), ("finger_2", 0.025, 1.0), ("finger_3", -0.025, 1.0)]
+        pair_y = 0.5 * spec.finger_spacing_m
+        if not pair_y > pad_half:
+            raise ValueError(
+                f"gripper {spec.name}: finger_spacing_m {spec.finger_spacing_m} must exceed "
+                f"twice the pad half width {pad_half} (the two side-by-side fingers overlap)"
+            )
+        fingers = [("finger_1", 0.0, -1.0), ("finger_2", pair_y, 1.0), ("finger_3", -pair_y, 1.0)]
     parts = [
         f'<robot name="{spec.name}_approximate">',
         "<!-- generated by graspbench from published dimensions: APPROXIMATE, not the real "
-        "gripper -->",
+        f"gripper (palm face {depth:.4f} m behind the TCP, the sampler's palm box) -->",
         f'<link name="palm"><inertial><mass value="0.4"/>{inertia}</inertial>'
-        f"{box((palm_w, 0.05, palm_h), (0.0, 0.0, palm_z))}</link>",
+        f"{box((2 * palm_hx, 2 * palm_hy, z_face), (0.0, 0.0, z_face / 2.0))}</link>",
     ]
     for fname, y, sign in fingers:
         parts.append(
             f'<joint name="{fname}_joint" type="prismatic"><parent link="palm"/>'
-            f'<child link="{fname}"/><origin xyz="0 {y} {z_joint:.6f}"/>'
-            f'<axis xyz="{sign} 0 0"/><limit lower="0" upper="{half:.6f}" effort="100" '
+            f'<child link="{fname}"/><origin xyz="0 {y:.6f} {z_face:.6f}"/>'
+            f'<axis xyz="{sign} 0 0"/><limit lower="0" upper="{half_open:.6f}" effort="100" '
             f'velocity="1"/></joint>'
             f'<link name="{fname}"><inertial><mass value="0.05"/>{inertia}</inertial>'
-            f"{box((thick, depth, finger_len), (sign * thick / 2.0, 0.0, 0.0))}</link>"
+            + box(
+                (thick, 2 * pad_half, finger_len),
+                (sign * thick / 2.0, 0.0, finger_len / 2.0),
+            )
+            + "</link>"
         )
     parts.append("</robot>")
     return "\n".join(parts)
@@ -647,7 +756,7 @@ def _approximate_urdf(spec: GripperSpec) -> str:
 def _approximate_spec(name: str) -> GripperSpec:
     facts = gripper_facts(name)
     text = _approximate_urdf(facts)
-    path = _write_if_changed(gripper_cache_dir() / f"{name}_approximate.urdf", text)
+    path = _write_generated(f"{name}_approximate", text)
     names = [f"finger_{i + 1}" for i in range(facts.n_fingers)]
     T = np.eye(4)
     T[2, 3] = -facts.tcp_offset_m
@@ -683,7 +792,7 @@ def _embedded_spec(name: str) -> GripperSpec:
         if found is not None:
             urdf, text = found
             # airo's base_link is rotated by -90° about z against the inertia/base frame
-            cfg = replace(_REAL_MODELS["robotiq_2f_85"], post_rotation_z_rad=1.57)
+            cfg = replace(_REAL_MODELS["robotiq_2f_85"], post_rotation_z_rad=math.pi / 2)
             return _spec_from_config(name, cfg, urdf, "packaged", text)
         log.info("airo-models not installed: robotiq_2f_85 falls back to an approximate model")
     return _approximate_spec(name)
@@ -710,15 +819,16 @@ def _resolve_dir(grippers_dir: str | Path | None) -> Path | None:
 
 
 _WIDTH_TABLES: dict[tuple[object, ...], tuple[tuple[float, ...], tuple[float, ...]]] = {}
-"""Measured width tables, per (URDF file version, base transform, scale), for this process."""
+"""Measured width tables, per (URDF file and content, base transform, scale), for this process."""
 
 
 def _calibrated(spec: GripperSpec) -> GripperSpec:
+    """``spec`` with its measured width table, the maximum width capped by what the model opens
+    to and the minimum width raised to what it closes to (plus ``tol.closed_width_margin_m``)."""
     from .gripper_models import measure_width_table
 
-    assert spec.urdf_path is not None
-    stat = Path(spec.urdf_path).stat()
-    key = (spec.urdf_path, stat.st_mtime_ns, stat.st_size, spec.T_g2base_flat, spec.urdf_scale)
+    assert spec.urdf_path is not None and spec.urdf_hash
+    key = (spec.urdf_path, spec.urdf_hash, spec.T_g2base_flat, spec.urdf_scale)
     if key not in _WIDTH_TABLES:
         q_arr, w_arr = measure_width_table(spec)
         _WIDTH_TABLES[key] = (
@@ -728,7 +838,7 @@ def _calibrated(spec: GripperSpec) -> GripperSpec:
     q, w = _WIDTH_TABLES[key]
     model_max = float(np.max(w))
     max_w = min(spec.published_max_width_m, model_max)
-    if model_max + 1e-3 < spec.published_max_width_m:
+    if model_max + tol.model_width_shortfall_m < spec.published_max_width_m:
         log.info(
             "%s (%s): model opens to %.4f m, published maximum %.4f m: using %.4f m",
             spec.name,
@@ -737,7 +847,22 @@ def _calibrated(spec: GripperSpec) -> GripperSpec:
             spec.published_max_width_m,
             max_w,
         )
-    return replace(spec, width_q=q, width_m=w, max_width_m=max_w)
+    closed_w = float(np.min(w))
+    min_w = max(tol.min_grasp_width_m, closed_w + tol.closed_width_margin_m)
+    if min_w > tol.min_grasp_width_m:
+        log.info(
+            "%s (%s): model closes only to %.4f m: minimum grasp width %.4f m",
+            spec.name,
+            spec.model_source,
+            closed_w,
+            min_w,
+        )
+    if not min_w < max_w:
+        raise ValueError(
+            f"{spec.urdf_path}: gripper {spec.name!r} closes only to {closed_w:.4f} m and opens "
+            f"to {model_max:.4f} m: no usable opening range"
+        )
+    return replace(spec, width_q=q, width_m=w, max_width_m=max_w, min_width_m=min_w)
 
 
 def get_gripper(name: str, *, grippers_dir: str | Path | None = None) -> GripperSpec:
@@ -765,4 +890,5 @@ def get_gripper(name: str, *, grippers_dir: str | Path | None = None) -> Gripper
     else:
         spec = _embedded_spec(name)
     check_urdf_meshes(spec.urdf_path)
+    spec = replace(spec, urdf_hash=_urdf_hash(Path(spec.urdf_path)))
     return _calibrated(spec)

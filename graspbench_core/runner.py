@@ -196,13 +196,28 @@ def _load_grasps(path: str, mtime_ns: int, size: int):
     return GraspSet.load(path)
 
 
+def _check_same_gripper_model(grasps, spec, path: Path) -> None:
+    """A cached candidate set is reused only for the gripper model it was sampled for."""
+    have = (grasps.gripper, grasps.gripper_model_source, grasps.gripper_urdf_hash)
+    want = (spec.name, spec.model_source, spec.urdf_hash)
+    if have != want:
+        raise ValueError(
+            f"{path}: cached candidate set was sampled for gripper model {have[0]} "
+            f"({have[1] or 'unknown model'}, URDF hash {have[2] or 'unknown'}), this run uses "
+            f"{want[0]} ({want[1]}, URDF hash {want[2]}, {spec.urdf_path}); use another store, "
+            "or delete the file to sample it again"
+        )
+
+
 def _grasps(task: LibraryTask | EvalTask, mesh=None):
     from .sampling import sample_antipodal_grasps
 
     path = Path(task.grasps_path)
     if path.is_file():
         st = path.stat()  # the key changes if the file is ever replaced
-        return _load_grasps(str(path), st.st_mtime_ns, st.st_size)
+        grasps = _load_grasps(str(path), st.st_mtime_ns, st.st_size)
+        _check_same_gripper_model(grasps, _gripper(task.gripper, task.grippers_dir), path)
+        return grasps
     if not isinstance(task, LibraryTask):
         raise FileNotFoundError(f"{path}: candidate set of the library task not found")
     grasps = sample_antipodal_grasps(

@@ -25,13 +25,16 @@ Algorithm (one batch, every step a numpy array operation over the batch):
 
    - ``palm_collision``: the palm is a box in the gripper frame, ``|x| <= palm_half_x``,
      ``|y| <= palm_half_y``, from its front face at ``z = -palm_depth_m`` back to the URDF base
-     origin at ``z = -tcp_offset_m`` (:data:`PALM_BOX_M`, measured on the real models). A pose is
+     origin at ``z = -tcp_offset_m`` (the spec's ``palm_depth_m``, ``palm_half_x_m``,
+     ``palm_half_y_m``: measured on the real models; the generated approximate models are built
+     with exactly this palm, :mod:`graspbench_core.grippers`). A pose is
      rejected when the centre of the front face or the base origin lies inside the object (a ray
      from the point along ``+z`` whose first surface crossing *leaves* the object started inside
      it), or when the surface crosses one of the six lines of the face's 3 x 3 grid (edges and
      midlines).
-   - ``finger_collision``: each open finger is three rods parallel to ``z`` (pad centre and
-     edges, :data:`FINGER_HALF_WIDTH_M`) from the palm face to the TCP plane, at its open position
+   - ``finger_collision``: each open finger is rods parallel to ``z`` across its pad (centre,
+     edges and at most :data:`FINGER_ROD_SPACING_M` apart; the spec's ``finger_half_width_m``)
+     from the palm face to the TCP plane, at its open position
      ``width / 2 + finger_clearance_m`` from the TCP along ``±x`` (clamped to ``max_width_m / 2``;
      the physics trial opens to the width plus a margin); a rod that meets the surface would hit
      the object on the way in.
@@ -48,7 +51,7 @@ contact) must meet a surface that faces the finger (outward normal ``n·x > 0``)
 thumb-to-finger distance inside ``[min_width_m, max_width_m]``, and the two fingers together must
 push against the thumb inside the friction cone (``angle(n_a + n_b, x) <= atan(mu)``; on a
 cylinder the two oblique contacts cancel sideways). The finger spacings are the fingertip
-spacings of the models (:data:`THREE_FINGER_SPACING_M`).
+spacings of the models (the spec's ``finger_spacing_m``).
 
 Counts (``GraspSet.counts``): ``surface_points`` sampled, of which ``no_opposite_hit`` had no exit;
 ``pairs`` (point, exit) considered, rejected for ``width_too_small``, ``width_too_large``,
@@ -60,7 +63,6 @@ reached.
 
 from __future__ import annotations
 
-import inspect
 import logging
 import math
 from pathlib import Path
@@ -76,11 +78,8 @@ from .meshes import check_mesh, load_object_mesh, mesh_content_hash
 from .tolerances import tol
 
 __all__ = [
-    "FINGER_HALF_WIDTH_M",
     "PAIR_REJECT_REASONS",
-    "PALM_BOX_M",
     "POSE_REJECT_REASONS",
-    "THREE_FINGER_SPACING_M",
     "resolve_gripper",
     "sample_antipodal_grasps",
 ]
@@ -103,47 +102,11 @@ POSE_REJECT_REASONS: tuple[str, ...] = (
 )
 """Reasons a gripper pose of a valid pair is rejected, in the order they are tested."""
 
-THREE_FINGER_SPACING_M: dict[str, float] = {
-    "robotiq_3f": 0.058,
-    "kinova_3f": 0.055,
-}
-"""Distance (metres) between the two side-by-side fingertips of the three-finger grippers, fully
-open, measured on the burg-toolkit models as the gripper registry loads them (robotiq_3f at the
-paper's 0.8 scale: fingers 1 and 2 at ``y = ±0.029``; kinova_3f: tips 2 and 3 at ``y = ±0.0275``).
-"""
+FINGER_ROD_SPACING_M = 0.01
+"""Largest distance along ``y`` between two neighbouring rods of the finger check (a surface
+that passes between rods is not seen; wide pads get more than three rods)."""
 
-PALM_BOX_M: dict[str, tuple[float, float, float]] = {
-    "franka": (0.045, 0.108, 0.036),
-    "robotiq_2f_85": (0.050, 0.074, 0.041),
-    "robotiq_2f_140": (0.083, 0.130, 0.042),
-    "wsg_32": (0.055, 0.073, 0.021),
-    "wsg_50": (0.079, 0.076, 0.028),
-    "ezgripper": (0.091, 0.044, 0.053),
-    "sawyer": (0.067, 0.056, 0.045),
-    "kinova_3f": (0.083, 0.057, 0.049),
-    "robotiq_3f": (0.088, 0.058, 0.054),
-}
-"""``(palm_depth_m, palm_half_x_m, palm_half_y_m)`` per gripper: the union of the axis-aligned
-boxes, in the TCP frame and fully open, of the model's non-finger links that reach the central
-band ``|x| < max_width_m / 4`` (depth = distance of their front face behind the TCP). Measured on
-the burg-toolkit models loaded through ``get_gripper(name, grippers_dir=...)``; unknown grippers
-fall back to a point at ``tcp_offset_m``."""
-
-FINGER_HALF_WIDTH_M: dict[str, float] = {
-    "franka": 0.015,
-    "robotiq_2f_85": 0.012,
-    "robotiq_2f_140": 0.016,
-    "wsg_32": 0.018,
-    "wsg_50": 0.018,
-    "ezgripper": 0.018,
-    "sawyer": 0.010,
-    "kinova_3f": 0.010,
-    "robotiq_3f": 0.015,
-}
-"""Half width (along ``y``) of each finger's pad, from the same models (finger-link boxes; the
-rotated kinova / sawyer links are narrower than their boxes). Unknown grippers: 0 (one rod)."""
-
-_SAMPLER_VERSION = 1
+_SAMPLER_VERSION = 2
 _MIN_BATCH = 256
 _MAX_BATCH = 65536
 
@@ -202,7 +165,7 @@ class _Rays:
         nh = self.normals[tri[hit]]
         denom = np.einsum("ij,ij->i", directions[hit], nh)
         num = np.einsum("ij,ij->i", self.v0[tri[hit]] - origins[hit], nh)
-        ok = np.abs(denom) > 1e-12  # degenerate faces have a zero normal: no usable hit
+        ok = np.abs(denom) > tol.ray_parallel_cos  # degenerate faces have a zero normal
         th = np.full(len(hit), np.inf)
         th[ok] = num[ok] / denom[ok]
         th[th < 0.0] = np.inf
@@ -278,29 +241,16 @@ def _perpendicular_basis(a: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
     return u, v
 
 
-def _get_gripper_accepts_dir() -> bool:
-    try:
-        return "grippers_dir" in inspect.signature(get_gripper).parameters
-    except (TypeError, ValueError):  # pragma: no cover - builtins without signature
-        return False
-
-
 def resolve_gripper(
     gripper: str | GripperSpec, *, grippers_dir: str | Path | None = None
 ) -> GripperSpec:
     """``gripper`` itself if it is a spec, else ``get_gripper(gripper)``.
 
-    ``grippers_dir`` is passed on as ``get_gripper(..., grippers_dir=...)`` when given.
+    ``grippers_dir`` is passed on as ``get_gripper(..., grippers_dir=...)``.
     """
     if isinstance(gripper, GripperSpec):
         return gripper
-    if grippers_dir is not None:
-        if not _get_gripper_accepts_dir():
-            raise ValueError(
-                "grippers_dir: this graspbench's get_gripper() does not take a gripper folder"
-            )
-        return get_gripper(gripper, grippers_dir=grippers_dir)
-    return get_gripper(gripper)
+    return get_gripper(gripper, grippers_dir=grippers_dir)
 
 
 def sample_antipodal_grasps(
@@ -340,18 +290,19 @@ def sample_antipodal_grasps(
         Approach directions per contact pair, evenly spaced about the grasp axis.
     palm_depth_m
         Distance behind the TCP (along ``-z``) of the palm's front face, which must not be inside
-        the object; also the length of the finger rods. Default from :data:`PALM_BOX_M`, else the
-        gripper's ``tcp_offset_m``.
+        the object; the finger rods start there. Default: the spec's ``palm_depth_m`` (its
+        ``tcp_offset_m`` when that is 0).
     palm_half_extents_m
-        ``(half_x, half_y)`` of the palm face; default from :data:`PALM_BOX_M`, else ``(0, 0)``.
+        ``(half_x, half_y)`` of the palm face; default the spec's ``(palm_half_x_m,
+        palm_half_y_m)``.
     finger_clearance_m
         How far beyond each contact the open fingers are placed for the finger-rod check.
     finger_half_width_m
         Half width of a finger pad along ``y``: each finger is checked with rods at its centre and
-        both edges; default from :data:`FINGER_HALF_WIDTH_M`.
+        both edges; default the spec's ``finger_half_width_m``.
     finger_spacing_m
-        Spacing of the two side-by-side fingers of a three-finger gripper; default from
-        :data:`THREE_FINGER_SPACING_M`.
+        Spacing of the two side-by-side fingers of a three-finger gripper; default the spec's
+        ``finger_spacing_m``.
     max_surface_points
         Upper bound on the surface points drawn; default ``max(20_000, 40 * n_candidates)``.
     mesh_units
@@ -394,9 +345,13 @@ def sample_antipodal_grasps(
         )
     if finger_clearance_m < 0:
         raise ValueError(f"finger_clearance_m must be >= 0, got {finger_clearance_m}")
-    box = PALM_BOX_M.get(spec.name, (float(spec.tcp_offset_m), 0.0, 0.0))
-    depth_m = float(box[0] if palm_depth_m is None else palm_depth_m)
-    half_x, half_y = (box[1], box[2]) if palm_half_extents_m is None else palm_half_extents_m
+    spec_depth_m = spec.palm_depth_m if spec.palm_depth_m > 0 else spec.tcp_offset_m
+    depth_m = float(spec_depth_m if palm_depth_m is None else palm_depth_m)
+    half_x, half_y = (
+        (spec.palm_half_x_m, spec.palm_half_y_m)
+        if palm_half_extents_m is None
+        else palm_half_extents_m
+    )
     half_x, half_y = float(half_x), float(half_y)
     if not depth_m > 0:
         raise ValueError(f"palm_depth_m must be > 0, got {depth_m}")
@@ -404,24 +359,18 @@ def sample_antipodal_grasps(
         raise ValueError(f"palm_half_extents_m must be >= 0, got {(half_x, half_y)}")
     base_depth_m = max(depth_m, float(spec.tcp_offset_m))
     finger_half_y = float(
-        FINGER_HALF_WIDTH_M.get(spec.name, 0.0)
-        if finger_half_width_m is None
-        else finger_half_width_m
+        spec.finger_half_width_m if finger_half_width_m is None else finger_half_width_m
     )
     if finger_half_y < 0:
         raise ValueError(f"finger_half_width_m must be >= 0, got {finger_half_y}")
     three_finger = spec.n_fingers == 3
     spacing_m = 0.0
     if three_finger:
-        spacing_m = float(
-            THREE_FINGER_SPACING_M.get(spec.name, 0.0)
-            if finger_spacing_m is None
-            else finger_spacing_m
-        )
+        spacing_m = float(spec.finger_spacing_m if finger_spacing_m is None else finger_spacing_m)
         if not spacing_m > 0:
             raise ValueError(
-                f"gripper {spec.name} has 3 fingers: give finger_spacing_m (known defaults: "
-                f"{THREE_FINGER_SPACING_M})"
+                f"gripper {spec.name} has 3 fingers but no finger spacing: give "
+                f"finger_spacing_m (or a spec with finger_spacing_m > 0), got {spacing_m}"
             )
     elif spec.n_fingers != 2:
         raise ValueError(f"gripper {spec.name}: n_fingers must be 2 or 3, got {spec.n_fingers}")
@@ -592,6 +541,8 @@ def sample_antipodal_grasps(
         params=params,
         counts=counts,
         mesh_source=mesh_source,
+        gripper_model_source=spec.model_source,
+        gripper_urdf_hash=spec.urdf_hash,
     )
 
 
@@ -692,7 +643,10 @@ def _poses_for_pairs(
         fingers = [(-1.0, 0.0), (1.0, 0.0)]
     else:
         fingers = [(-1.0, 0.0), (1.0, -0.5 * spacing_m), (1.0, 0.5 * spacing_m)]
-    pad_y = (0.0,) if finger_half_y_m <= 0 else (0.0, -finger_half_y_m, finger_half_y_m)
+    # rods at most FINGER_ROD_SPACING_M apart across the pad: centre and edges first
+    n_side = math.ceil(finger_half_y_m / FINGER_ROD_SPACING_M) if finger_half_y_m > 0 else 0
+    offsets = [finger_half_y_m * k / n_side for k in range(1, n_side + 1)] if n_side else []
+    pad_y = [0.0, *(o * s for o in reversed(offsets) for s in (-1.0, 1.0))]
     for dy in pad_y:
         for sx, fy in fingers:
             if len(P["c"]) == 0:

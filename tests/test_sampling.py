@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import inspect
 import logging
 import math
 from pathlib import Path
@@ -19,9 +18,7 @@ from graspbench_core.grippers import GRIPPER_NAMES, GripperSpec, get_gripper
 from graspbench_core.meshes import load_object_mesh, mesh_content_hash
 from graspbench_core.sampling import (
     PAIR_REJECT_REASONS,
-    PALM_BOX_M,
     POSE_REJECT_REASONS,
-    THREE_FINGER_SPACING_M,
     sample_antipodal_grasps,
 )
 from graspbench_core.tolerances import tol
@@ -31,15 +28,25 @@ ANGLE_SLACK_RAD = 1e-6  # float64 round-off on unit vectors, far below any real 
 
 
 @functools.cache
-def _spec(name: str, grippers_dir: str) -> GripperSpec:
-    if "grippers_dir" in inspect.signature(get_gripper).parameters:
-        return get_gripper(name, grippers_dir=grippers_dir)
-    return get_gripper(name)
+def _spec(name: str, grippers_dir: str | None) -> GripperSpec:
+    return get_gripper(name, grippers_dir=grippers_dir)
 
 
 @pytest.fixture(scope="module")
 def spec_of(grippers_dir: Path):
+    """Real (burg-toolkit) specs by name."""
     return lambda name: _spec(name, str(grippers_dir))
+
+
+@pytest.fixture(scope="module")
+def embedded_spec_of(tmp_path_factory):
+    """Embedded default specs (packaged / approximate) by name, generated into a temp cache."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("GRASPBENCH_CACHE", str(tmp_path_factory.mktemp("gbcache")))
+    mp.delenv("GRASPBENCH_GRIPPERS", raising=False)
+    specs: dict[str, GripperSpec] = {}
+    yield lambda name: specs.setdefault(name, get_gripper(name))
+    mp.undo()
 
 
 @functools.cache
@@ -71,9 +78,10 @@ def _assert_frames_and_geometry(gs: GraspSet, spec: GripperSpec) -> None:
     # approach (+z) perpendicular to the closing axis (+x), y = z × x
     np.testing.assert_allclose(np.einsum("ij,ij->i", z, x), 0.0, atol=1e-12)
     np.testing.assert_allclose(y, np.cross(z, x), atol=1e-12)
-    # widths inside the opening range, both bounds
+    # widths inside the opening range, both bounds; the model can close beyond every width
     assert np.all(gs.width_m >= spec.min_width_m)
     assert np.all(gs.width_m <= spec.max_width_m)
+    assert np.all(gs.width_m >= min(spec.width_m) + tol.closed_width_margin_m)
     # TCP at the midpoint of the contacts; contacts along +x, width apart
     c0, c1 = gs.contacts_m[:, 0], gs.contacts_m[:, 1]
     np.testing.assert_allclose(gs.tcp_m, 0.5 * (c0 + c1), atol=1e-12)
@@ -102,6 +110,7 @@ def test_real_mesh_candidates_are_valid_antipodal_grasps(gripper, obj_id, spec_o
     gs = sample_antipodal_grasps(mesh, spec, n_candidates=150, seed=7, mu=MU)
     assert len(gs) == 150
     assert gs.gripper == gripper
+    assert (gs.gripper_model_source, gs.gripper_urdf_hash) == ("real", spec.urdf_hash)
     assert gs.mesh_hash == mesh_content_hash(mesh)
     assert gs.params["mu"] == MU and gs.seed == 7
     _assert_frames_and_geometry(gs, spec)
@@ -120,7 +129,8 @@ def test_palm_box_points_are_outside_a_watertight_mesh(spec_of, ycb_mesh):
     spec = spec_of("franka")
     gs = sample_antipodal_grasps(mesh, spec, n_candidates=400, seed=1)
     p = gs.params
-    assert p["palm_depth_m"] == PALM_BOX_M["franka"][0]
+    assert p["palm_depth_m"] == spec.palm_depth_m == 0.045
+    assert (p["palm_half_x_m"], p["palm_half_y_m"]) == (spec.palm_half_x_m, spec.palm_half_y_m)
     assert p["base_depth_m"] == spec.tcp_offset_m
     x, y, z = gs.closing_axis, gs.T_o2g[:, :3, 1], gs.approach
     points = [gs.tcp_m - p["base_depth_m"] * z]
@@ -138,7 +148,7 @@ def test_three_finger_grasps_have_support_under_both_side_fingers(gripper, spec_
     spec = spec_of(gripper)
     mesh = ycb_mesh(5)
     gs = sample_antipodal_grasps(mesh, spec, n_candidates=120, seed=3)
-    assert gs.params["finger_spacing_m"] == THREE_FINGER_SPACING_M[gripper]
+    assert gs.params["finger_spacing_m"] == spec.finger_spacing_m > 0
     x, y = gs.closing_axis, gs.T_o2g[:, :3, 1]
     caster = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
     half = 0.5 * gs.params["finger_spacing_m"]
@@ -289,8 +299,12 @@ def test_npz_round_trip(tmp_path, spec_of):
         "cube",
     )
     assert back.params == gs.params and back.counts == gs.counts
+    spec = spec_of("wsg_50")
+    assert (back.gripper_model_source, back.gripper_urdf_hash) == ("real", spec.urdf_hash)
+    assert len(spec.urdf_hash) == 16
     sub = back.select(back.width_m > 0.045)
     assert len(sub) == int(np.count_nonzero(gs.width_m > 0.045)) and sub.gripper == "wsg_50"
+    assert (sub.gripper_model_source, sub.gripper_urdf_hash) == ("real", spec.urdf_hash)
     assert GraspSet.load(gs.save(tmp_path / "h.npz")).seed == 4
 
 
@@ -323,6 +337,23 @@ def test_npz_format_errors_name_file_and_key(tmp_path, spec_of):
         load_grasps(p)
     p = write("nan.npz", T_o2g=np.full((20, 4, 4), np.nan))
     with pytest.raises(ValueError, match=r"nan\.npz.*'T_o2g'.*NaN"):
+        load_grasps(p)
+    # version 1 (before the gripper model was recorded): read, the model unknown ("")
+    assert int(good["format_version"]) == 2 and good["gripper_model_source"] == "real"
+    v1 = {k: v for k, v in good.items() if not k.startswith("gripper_")}
+    v1["format_version"] = np.array(1, dtype=np.int64)
+    np.savez(tmp_path / "v1.npz", **v1)
+    old = load_grasps(tmp_path / "v1.npz")
+    assert (old.gripper_model_source, old.gripper_urdf_hash) == ("", "")
+    np.testing.assert_array_equal(old.T_o2g, gs.T_o2g)
+    p = write("v2.npz", gripper_urdf_hash=None)
+    with pytest.raises(ValueError, match=r"v2\.npz.*format_version 2.*gripper_urdf_hash"):
+        load_grasps(p)
+    p = write("src.npz", gripper_model_source=np.array("guessed"))
+    with pytest.raises(ValueError, match=r"src\.npz.*'gripper_model_source'.*approximate"):
+        load_grasps(p)
+    p = write("v3.npz", format_version=np.array(3, dtype=np.int64))
+    with pytest.raises(ValueError, match=r"v3\.npz.*'format_version' is 3.*versions 1, 2"):
         load_grasps(p)
     text = tmp_path / "text.npz"
     text.write_text("not a zip")
@@ -455,14 +486,11 @@ def test_three_finger_convention_matches_the_gripper_model(gripper, spec_of):
     pair = tips[tips[:, 0] > 0]
     assert len(thumb) == 1 and len(pair) == 2
     spacing = abs(pair[0, 1] - pair[1, 1])
-    assert spacing == pytest.approx(THREE_FINGER_SPACING_M[gripper], abs=0.005)
+    assert spacing == pytest.approx(spec.finger_spacing_m, abs=0.005)
 
 
-@pytest.mark.parametrize("gripper", ["franka", "robotiq_2f_85", "wsg_50", "kinova_3f"])
-def test_kept_candidates_rarely_penetrate_the_open_real_gripper(gripper, spec_of, ycb_mesh):
-    """The cheap pre-filter against the real model: open to width + 1 cm at the grasp pose."""
-    spec, mesh = spec_of(gripper), ycb_mesh(5)
-    gs = sample_antipodal_grasps(mesh, spec, n_candidates=100, seed=2)
+def _penetrating_share(spec: GripperSpec, mesh: trimesh.Trimesh, gs: GraspSet) -> float:
+    """Share of ``gs`` whose open gripper model (width + 1 cm) penetrates ``mesh`` at the pose."""
     pb, cid, gid, obj, open_to, to_pb = _open_gripper_world(spec, mesh)
     depth = []
     try:
@@ -474,6 +502,68 @@ def test_kept_candidates_rarely_penetrate_the_open_real_gripper(gripper, spec_of
             depth.append(min((p[8] for p in pts), default=0.0))
     finally:
         pb.disconnect(cid)
-    penetrating = np.mean(np.asarray(depth) < -tol.penetration_depth_m)
+    return float(np.mean(np.asarray(depth) < -tol.penetration_depth_m))
+
+
+@pytest.mark.parametrize("gripper", ["franka", "robotiq_2f_85", "wsg_50", "kinova_3f"])
+def test_kept_candidates_rarely_penetrate_the_open_real_gripper(gripper, spec_of, ycb_mesh):
+    """The cheap pre-filter against the real model: open to width + 1 cm at the grasp pose."""
+    spec, mesh = spec_of(gripper), ycb_mesh(5)
+    gs = sample_antipodal_grasps(mesh, spec, n_candidates=100, seed=2)
     # measured 0-1% on this bottle; without the palm box / pad rods it was 5-22%
-    assert penetrating <= 0.05
+    assert _penetrating_share(spec, mesh, gs) <= 0.05
+
+
+@pytest.mark.parametrize(
+    "gripper", ["robotiq_2f_140", "wsg_32", "ezgripper", "sawyer", "kinova_3f", "robotiq_3f"]
+)
+def test_kept_candidates_rarely_penetrate_the_open_approximate_gripper(
+    gripper, embedded_spec_of, ycb_mesh
+):
+    """The generated model is built from the spec's palm / finger numbers the sampler uses."""
+    spec, mesh = embedded_spec_of(gripper), ycb_mesh(5)
+    assert spec.model_source == "approximate"
+    gs = sample_antipodal_grasps(mesh, spec, n_candidates=100, seed=2)
+    assert (gs.gripper_model_source, gs.gripper_urdf_hash) == ("approximate", spec.urdf_hash)
+    # measured 0-2% (seeds 2, 5); 59-84% while the generated palm face sat 4 cm behind the TCP
+    assert _penetrating_share(spec, mesh, gs) <= 0.05
+
+
+def test_runner_reuses_a_cached_candidate_set_only_for_the_same_gripper_model(
+    tmp_path, ycbv_dir, grippers_dir, embedded_spec_of
+):
+    """``<store>/grasps/...npz`` sampled with one model is refused for another (and for a
+    version 1 file, whose model is unknown); the same model reuses it as is."""
+    from graspbench_core import runner
+
+    mesh_path = ycbv_dir / "models" / "obj_000005.ply"
+    path = tmp_path / "grasps" / "gt" / "wsg_32" / "obj_000005.npz"
+
+    def task(gdir: Path | None) -> runner.LibraryTask:
+        return runner.LibraryTask(
+            task_id="t",
+            mesh_source="gt",
+            mesh_path=str(mesh_path),
+            obj_id=5,
+            gripper="wsg_32",
+            grippers_dir=None if gdir is None else str(gdir),
+            n_candidates=20,
+            seed=3,
+            grasps_path=str(path),
+        )
+
+    embedded_spec_of("wsg_32")  # the approximate model's URDF goes to the test cache
+    mesh = load_object_mesh(mesh_path)
+    first = runner._grasps(task(None), mesh)  # sampled with the approximate model, saved
+    assert path.is_file() and first.gripper_model_source == "approximate"
+    again = runner._grasps(task(None), mesh)
+    np.testing.assert_array_equal(again.T_o2g, first.T_o2g)
+    with pytest.raises(
+        ValueError, match=r"obj_000005\.npz.*approximate.*this run uses wsg_32 \(real"
+    ):
+        runner._grasps(task(grippers_dir), mesh)
+    v1 = {k: v for k, v in np.load(path).items() if not k.startswith("gripper_")}
+    v1["format_version"] = np.array(1, dtype=np.int64)
+    np.savez(path, **v1)
+    with pytest.raises(ValueError, match=r"obj_000005\.npz.*unknown model.*delete the file"):
+        runner._grasps(task(None), mesh)
