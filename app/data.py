@@ -12,6 +12,7 @@ clients asking for the same thing compute it once.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import re
 import threading
@@ -382,6 +383,28 @@ class InspectorData:
         return compute_pose_errors(
             T_c2o_est, instance.T_c2o_gt, instance.K, self.error_context(instance.obj_id)
         )
+
+    def trial_settings(self, *, full_lift: bool = False) -> Any:
+        """The ``TrialSettings`` of live trials: the store's ``[trial]`` overrides when a store
+        is loaded (so a re-run is the stored trial), else the defaults. ``full_lift`` runs the
+        whole lift and hold instead of ending at rest a millimetre or two into the lift (the
+        fast protocol's early end, which the batch runner uses), for replays that show it."""
+        from graspbench_core.trial import TrialSettings
+
+        overrides: dict[str, Any] = {}
+        for settings in (self.store_meta.get("settings") or {}).values():
+            trial = settings.get("trial") if isinstance(settings, dict) else None
+            if isinstance(trial, dict):
+                overrides.update(trial)
+                break
+        known = {f.name for f in dataclasses.fields(TrialSettings)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            log.warning("store trial settings not known to this version: %s", unknown)
+        kept = {k: v for k, v in overrides.items() if k in known}
+        if full_lift:
+            kept["early_lift_end"] = False
+        return TrialSettings(**kept)
 
     def gripper(self, name: str) -> GripperSpec:
         """The resolved gripper spec (cached). Raises FileNotFoundError/ValueError when missing."""

@@ -147,6 +147,8 @@ def evaluate_candidates(
     total = 3 * n
     done = 0
 
+    settings = data.trial_settings()
+
     def run(stage: str, mesh: Any, T_w2o: np.ndarray, T_w2g: np.ndarray, i: int) -> Any:
         req = TrialRequest(
             spec=spec,
@@ -155,6 +157,7 @@ def evaluate_candidates(
             T_w2g=T_w2g,
             width_m=float(g.width_m[i]),
             mesh_key=f"{'plan' if stage == 'library' else 'gt'}:{r.plan_mesh}:{r.instance.obj_id}",
+            settings=settings,  # the batch runner's protocol: rows comparable with a store's
         )
         return pool.submit(req, interactive=False)  # never ahead of a Run trial click
 

@@ -13,7 +13,6 @@
 
 from __future__ import annotations
 
-import inspect
 import logging
 import threading
 import time
@@ -78,6 +77,8 @@ class TrialRequest:
     width_m: float
     mesh_key: str = ""
     """Identifies ``mesh`` (for reusing a physics world)."""
+    settings: Any = None
+    """The trial's ``TrialSettings`` (``None``: the defaults)."""
 
 
 @dataclass(frozen=True)
@@ -137,7 +138,8 @@ class WorldPool:
 
     @staticmethod
     def key(req: TrialRequest) -> tuple[object, ...]:
-        return (req.mesh_key or id(req.mesh), req.spec.name, req.spec.urdf_path)
+        physics = (req.settings or trial_api().TrialSettings()).physics
+        return (req.mesh_key or id(req.mesh), req.spec.name, req.spec.urdf_path, physics)
 
     def checkout(self, req: TrialRequest, settings: Any = None) -> Any:
         with self._lock:
@@ -148,7 +150,8 @@ class WorldPool:
                     return w
         from graspbench_core.physics_world import PhysicsWorld
 
-        return PhysicsWorld(req.mesh, req.spec, (settings or trial_api().TrialSettings()).physics)
+        settings = settings or req.settings or trial_api().TrialSettings()
+        return PhysicsWorld(req.mesh, req.spec, settings.physics)
 
     def checkin(self, req: TrialRequest, world: Any) -> None:
         with self._lock:
@@ -173,18 +176,19 @@ def run_trial_request(
 ) -> tuple[TrialOutcome, list[ReplayFrame], bool]:
     """Run ``req`` with :func:`graspbench_core.trial.run_trial`; ``(outcome, frames, streamed)``.
 
-    ``streamed`` is True when frames reached ``on_frame`` while the trial ran (only if the trial
-    function takes an ``on_frame`` callback; otherwise the recording is returned at the end).
+    ``streamed`` is True when frames reached ``on_frame`` while the trial ran (otherwise the
+    recording is returned at the end). ``settings`` defaults to the request's own.
     ``own_world``: run in a world checked out of :data:`WORLDS` (for thread workers; the trial
     module's per-process cache is not shared between threads).
     """
     trial = trial_api()
     fn = trial.run_trial
     kwargs: dict[str, Any] = {"record": True}
+    settings = settings if settings is not None else req.settings
     if settings is not None:
         kwargs["settings"] = settings
     streamed = False
-    if on_frame is not None and "on_frame" in inspect.signature(fn).parameters:
+    if on_frame is not None:
 
         def cb(state: Any) -> None:
             on_frame(frame_from_state(state))

@@ -427,6 +427,7 @@ class ClientSession:
             T_w2g=r.T_w2g_exec,
             width_m=r.width_m,
             mesh_key=f"gt:{r.instance.obj_id}",
+            settings=self.data.trial_settings(full_lift=bool(self.trial_panel.full_lift.value)),
         )
 
     def run_trial(self) -> TrialJob | None:
@@ -466,7 +467,10 @@ class ClientSession:
             f"sim {out.sim_time_s:.2f} s in {out.wall_time_s * 1e3:.0f} ms wall · first "
             f"frame after {first:.0f} ms · {len(job.frames)} frames"
         )
-        self.trial_panel.finished(out.outcome, out.reason, stored=stored, timing=timing)
+        whole_lift = job.request.settings is not None and not job.request.settings.early_lift_end
+        self.trial_panel.finished(
+            out.outcome, out.reason, stored=stored, timing=timing, whole_lift=whole_lift
+        )
         with self._lock:
             o = self.outcomes_for(r)
             target = o.est if r.selection.execute_at == "est" else o.gt

@@ -146,6 +146,7 @@ def simulating_grasps(server: InspectorServer, limit: int = 20) -> list[int]:
             r.poses.T_w2o_gt,
             r.T_w2g_exec,
             r.width_m,
+            settings=d.trial_settings(full_lift=True),  # what the page runs by default
         )
         if res.sim_time_s > 0:
             out.append(g)

@@ -138,6 +138,10 @@ class TrialSettings:
     """Sampling rate of recordings (every phase change and the end add one sample each)."""
     protocol: Literal["fast", "reference"] = "fast"
     """``fast`` (the early stops of the module docstring) or ``reference`` (fixed durations)."""
+    early_lift_end: bool = True
+    """Fast protocol: end the lift and the hold as soon as the object rests in the hand (a
+    success is then decided a millimetre or two into the lift). ``False`` keeps the fast close
+    but runs the whole lift and hold: the inspector's replays, which should show the lift."""
     # The trial's judgement thresholds. Their defaults live in graspbench_core.tolerances (one
     # place); they are settings here so that a run can override them and the per-row
     # settings hash records them.
@@ -387,6 +391,7 @@ class _Run:
         self.g = world.gripper
         self.s = settings
         self.fast = settings.protocol == "fast"
+        self.early_end = self.fast and settings.early_lift_end
         self.c = world.client
         self.n_steps = 0
         self.step_time_s = 0.0
@@ -588,7 +593,7 @@ class _Run:
             # the smoothstep's acceleration is largest at the start and decreases throughout:
             # the load on the grasp (gravity + acceleration) only falls from then on, to plain
             # gravity in the hold. An object resting in the hand now stays there.
-            if self.fast and i % every == 0 and self.rested(tracker):
+            if self.early_end and i % every == 0 and self.rested(tracker):
                 why = self.lost()
                 if why:
                     raise _TrialEnd("slipped", why)
@@ -599,7 +604,7 @@ class _Run:
         for i in range(1, s.steps(s.hold_time_s) + 1):
             self.step()
             self._maybe_lost(i)
-            if self.fast and i % every == 0 and self.rested(tracker):
+            if self.early_end and i % every == 0 and self.rested(tracker):
                 break
         why = self.lost()
         if why:

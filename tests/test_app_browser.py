@@ -137,6 +137,7 @@ def _direct(data, sel):
         r.T_w2g_exec,
         r.width_m,
         record=True,
+        settings=data.trial_settings(full_lift=True),  # the page's default: Whole lift ticked
     )
 
 

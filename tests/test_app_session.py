@@ -16,7 +16,7 @@ from app.data import WHAT_IF, InspectorData
 from app.replay import ReplayFrame, ReplayPlayer, frames_from_recording
 from app.session import ClientSession, SessionOptions
 from app.trial_pool import TrialPool
-from graspbench_core.trial import run_trial
+from graspbench_core.trial import TrialSettings, run_trial
 
 GDRNPP = (
     Path(__file__).resolve().parents[1].parent / "shared/data/pose_results/gdrnppso_ycbv-test.csv"
@@ -77,6 +77,7 @@ def _direct(session: ClientSession):
         r.T_w2g_exec,
         r.width_m,
         record=True,
+        settings=session.trial_request().settings,
     )
 
 
@@ -105,6 +106,32 @@ def test_live_trial_equals_direct_call_and_replays_to_the_end(data, pool) -> Non
         # the next selection starts from the executed pose again
         s.select(grasp=4)
         np.testing.assert_allclose(s.view.gripper_pose, s.resolved.poses.T_w2g_est, atol=1e-12)
+    finally:
+        s.close()
+        s.client.server.stop()
+
+
+def test_whole_lift_replays_the_lift_and_the_box_runs_the_batch_protocol(data, pool) -> None:
+    """Whole lift (default) replays the 15 cm lift; unticked, the request is the batch's fast
+    protocol with its early end (the trial the store holds)."""
+    s = _session(data, pool)
+    try:
+        whole = s.trial_request().settings
+        assert whole.protocol == "fast" and not whole.early_lift_end
+        s.trial_panel.full_lift.value = False
+        batch = s.trial_request().settings
+        assert batch == data.trial_settings() and batch.early_lift_end
+        s.trial_panel.full_lift.value = True
+        # the cracker box of image 49 and the Franka hand: its first candidates hold
+        s.select(image=(49, 1), gripper="franka", grasp=0, execute_at="gt")
+        assert s.resolved.instance.obj_id == 3
+        job = s.run_trial()
+        assert job.done.wait(60)
+        assert job.outcome.outcome == _direct(s).outcome == "success"
+        frames = job.frames
+        rise_m = frames[-1].T_w2g[2, 3] - s.resolved.T_w2g_exec[2, 3]
+        assert job.outcome.phase == "hold"
+        assert rise_m == pytest.approx(TrialSettings().lift_height_m, abs=1e-3)
     finally:
         s.close()
         s.client.server.stop()
@@ -302,7 +329,9 @@ def test_a_trial_error_shows_error_and_its_reason(data, pool) -> None:
         s.trial_request = lambda r=None: bad
         job = s.run_trial()
         assert job.done.wait(20)
-        direct = run_trial(bad.spec, bad.mesh, bad.T_w2o, bad.T_w2g, bad.width_m)
+        direct = run_trial(
+            bad.spec, bad.mesh, bad.T_w2o, bad.T_w2g, bad.width_m, settings=bad.settings
+        )
         assert direct.outcome == "error" and "width_m" in direct.reason
         assert job.outcome.outcome == "error" and job.outcome.reason == direct.reason
         end = time.perf_counter() + 5

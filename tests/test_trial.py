@@ -425,3 +425,21 @@ def test_trial_tolerances_are_settings_with_the_tolerances_as_defaults():
         assert getattr(s, name) == getattr(tol, name)
     loose = TrialSettings(slip_translation_m=0.5)
     assert loose != s and asdict(loose)["slip_translation_m"] == 0.5
+
+
+def test_whole_lift_runs_the_lift_and_hold_with_the_same_outcome(grippers_dir):
+    """``early_lift_end=False`` keeps the fast close but lifts the whole way (the inspector's
+    replays); the default fast trial decides a centred box grasp a millimetre or two up."""
+    spec = get_gripper("franka", grippers_dir=grippers_dir)
+    box = _box_for(spec)
+    fast = run_trial(spec, box, np.eye(4), _top_grasp(), 0.047, record=True)
+    whole = run_trial(
+        spec, box, np.eye(4), _top_grasp(), 0.047, record=True,
+        settings=TrialSettings(early_lift_end=False),
+    )  # fmt: skip
+    assert fast.outcome == whole.outcome == "success"
+    assert fast.phase == "lift" and whole.phase == "hold"
+    rise = [r.recording.T_w2g[-1][2, 3] - _top_grasp()[2, 3] for r in (fast, whole)]
+    assert 0.0 < rise[0] < 0.02
+    assert rise[1] == pytest.approx(TrialSettings().lift_height_m, abs=2e-3)
+    assert whole.n_steps > fast.n_steps

@@ -13,7 +13,9 @@ __all__ = ["SPEEDS", "TrialPanel", "outcome_html", "phase_html"]
 SPEEDS: dict[str, float] = {"0.1x": 0.1, "0.25x": 0.25, "0.5x": 0.5, "1x": 1.0, "2x": 2.0}
 
 
-def outcome_html(outcome: str | None, *, reason: str = "", stored: str | None = None) -> str:
+def outcome_html(
+    outcome: str | None, *, reason: str = "", stored: str | None = None, protocol_note: str = ""
+) -> str:
     """The outcome label in its colour (``data-outcome`` attribute for tests and scripts)."""
     if outcome is None:
         return '<div data-outcome="">Outcome: –</div>'
@@ -27,6 +29,8 @@ def outcome_html(outcome: str | None, *, reason: str = "", stored: str | None = 
     if stored is not None:
         flag = "" if stored == outcome else ' <b style="color:#d62728">(mismatch!)</b>'
         text += f"<br>stored: <b>{html.escape(stored)}</b>{flag}"
+        if protocol_note:
+            text += f'<br><span style="font-size:0.85em">{html.escape(protocol_note)}</span>'
     return text + "</div>"
 
 
@@ -52,6 +56,12 @@ class TrialPanel:
     ) -> None:
         with gui.add_folder("Trial"):
             self.run_button = gui.add_button("Run trial", hint="simulate the selected grasp")
+            self.full_lift = gui.add_checkbox(
+                "Whole lift",
+                initial_value=True,
+                hint="run the whole lift and hold; off: end at rest a millimetre or two into the "
+                "lift, as the batch runner's fast protocol does (same outcome as the store)",
+            )
             self.phase = gui.add_html('<div data-phase="">Phase: –</div>')
             self.progress = gui.add_progress_bar(0.0, animated=False)
             self.outcome = gui.add_html(outcome_html(None))
@@ -90,11 +100,27 @@ class TrialPanel:
         self.timeline.disabled = True
         self.play_button.disabled = True
 
-    def finished(self, outcome: str, reason: str, *, stored: str | None, timing: str) -> None:
+    def finished(
+        self,
+        outcome: str,
+        reason: str,
+        *,
+        stored: str | None,
+        timing: str,
+        whole_lift: bool = False,
+    ) -> None:
         self.run_button.disabled = False
         self.progress.animated = False
         self.progress.value = 100.0
-        self.outcome.content = outcome_html(outcome, reason=reason, stored=stored)
+        note = (
+            "live: whole lift; the store used the fast protocol's early end (untick Whole lift "
+            "to re-run exactly the stored trial)"
+            if whole_lift and stored is not None and stored != outcome
+            else ""
+        )
+        self.outcome.content = outcome_html(
+            outcome, reason=reason, stored=stored, protocol_note=note
+        )
         self.timing.content = timing
 
     def show_frame(self, phase: str, t_s: float, index: int, n: int, sim_total_s: float) -> None:
