@@ -1,8 +1,9 @@
 """Antipodal sampling speed: 5,000 candidates per (object, gripper) on one core; target < 2 s.
 
-Run: ``.venv/bin/python benchmarks/sampling.py [--repeats 3] [-n 5000]``. Meshes are the real YCB-V
-models in ``../shared/data/ycbv/models`` (mm, converted to m on load); grippers the real
-burg-toolkit models when ``../shared/data/grippers/burg_toolkit`` exists. The process is pinned to
+Run: ``.venv/bin/python benchmarks/sampling.py [--repeats 3] [-n 5000] [--embedded]``. Meshes are
+the real YCB-V models in ``../shared/data/ycbv/models`` (mm, converted to m on load); grippers the
+real burg-toolkit models when ``../shared/data/grippers/burg_toolkit`` exists (``--embedded``: the
+packaged / approximate defaults instead, whose palm geometry is the same). The process is pinned to
 one CPU. Times are medians of ``--repeats`` runs of ``sample_antipodal_grasps`` on a loaded mesh
 (including building the ray-casting structure, excluding reading the file), both wall-clock and
 process CPU time: on a shared machine the wall time includes waiting for the CPU, the CPU time is
@@ -17,7 +18,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "TBB_
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
-import inspect  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -36,11 +36,10 @@ OBJECTS = {2: "cracker box", 5: "mustard bottle", 6: "tuna fish can", 14: "mug"}
 GRIPPERS = ("franka", "robotiq_2f_140")
 
 
-def _gripper(name: str):
+def _gripper(name: str, *, embedded: bool):
     gdir = SHARED / "grippers" / "burg_toolkit"
-    if gdir.is_dir() and "grippers_dir" in inspect.signature(get_gripper).parameters:
-        return get_gripper(name, grippers_dir=gdir)
-    return get_gripper(name)
+    use_dir = gdir.is_dir() and not embedded
+    return get_gripper(name, grippers_dir=gdir if use_dir else None)
 
 
 def main() -> int:
@@ -48,12 +47,18 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-n", type=int, default=5000)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument(
+        "--embedded",
+        action="store_true",
+        help="time the embedded default models (packaged / approximate) instead of the real ones",
+    )
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
         cpu = min(os.sched_getaffinity(0))
         os.sched_setaffinity(0, {cpu})
         print(f"pinned to CPU {cpu}")
-    specs = {g: _gripper(g) for g in GRIPPERS}
+    specs = {g: _gripper(g, embedded=args.embedded) for g in GRIPPERS}
+    print("grippers: " + ", ".join(f"{g} ({s.model_source})" for g, s in specs.items()))
     print(f"target: {args.n} candidates per (object, gripper) in < {TARGET_S:.1f} s on one core")
     header = (
         f"{'object':<22} {'gripper':<15} {'kept':>5} {'wall s':>7} {'cpu s':>6} "
