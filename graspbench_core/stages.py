@@ -155,6 +155,10 @@ def evaluate_instance(
     ``T_w2c @ T_c2o_gt``. ``library_ids`` names the library grasps (default ``0..L-1``).
     """
     settings = settings or TrialSettings()
+    if library.gripper != gripper.name:
+        raise ValueError(
+            f"library: planned for gripper {library.gripper!r}, asked to run with {gripper.name!r}"
+        )
     T_w2c = check_transform(T_w2c, name="T_w2c")
     T_w2o_gt = T_w2c @ check_transform(T_c2o_gt, name="T_c2o_gt")
     T_w2o_est = T_w2c @ check_transform(T_c2o_est, name="T_c2o_est")

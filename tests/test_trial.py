@@ -300,6 +300,11 @@ def test_build_library_and_evaluate_instance_on_real_mesh(mustard, grippers_dir)
         assert (est is None) == (gt != "success")
     assert off.S_est < 1.0
     assert mesh_content_hash(mustard) == grasps.mesh_hash
+    other = get_gripper("wsg_50", grippers_dir=grippers_dir)
+    with pytest.raises(
+        ValueError, match="planned for gripper 'franka', asked to run with 'wsg_50'"
+    ):
+        evaluate_instance(lib.library, T_w2c, T_c2o, T_c2o, mustard, other)
 
 
 def test_cli_trial_json_and_record(tmp_path, grippers_dir):
