@@ -688,10 +688,9 @@ def _approximate_urdf(spec: GripperSpec) -> str:
       TCP back to the base origin;
     - fingers: boxes on prismatic joints along ``x`` from the palm face to the TCP plane (where
       the real models' fingertips end, and where the sampler's finger check ends),
-      ``2 finger_half_width_m`` wide along
-      ``y`` (three fingers: the thumb on ``-x`` at ``y = 0``, the pair on ``+x`` at
-      ``y = ±finger_spacing_m / 2``). Each finger's inner face is at ``|x| = q`` (q = driver
-      position): width = 2 q.
+      ``2 finger_half_width_m`` wide along ``y`` (three fingers: the thumb on ``-x`` at
+      ``y = 0``, the pair on ``+x`` at ``y = ±finger_spacing_m / 2``). Each finger's inner face
+      is at ``|x| = q`` (q = driver position): width = 2 q.
     """
     tcp, depth = spec.tcp_offset_m, spec.palm_depth_m
     if not 0 < depth < tcp:
@@ -705,7 +704,6 @@ def _approximate_urdf(spec: GripperSpec) -> str:
     # exactly the sampler's palm box (fingers may reach beyond its sides, as on real models)
     palm_hx = spec.palm_half_x_m or half_open + thick
     palm_hy = spec.palm_half_y_m or pad_half
-    finger_len = depth
     z_face = tcp - depth  # the palm's front face, in the base frame
     inertia = '<inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/>'
 
@@ -744,8 +742,8 @@ def _approximate_urdf(spec: GripperSpec) -> str:
             f'velocity="1"/></joint>'
             f'<link name="{fname}"><inertial><mass value="0.05"/>{inertia}</inertial>'
             + box(
-                (thick, 2 * pad_half, finger_len),
-                (sign * thick / 2.0, 0.0, finger_len / 2.0),
+                (thick, 2 * pad_half, depth),
+                (sign * thick / 2.0, 0.0, depth / 2.0),
             )
             + "</link>"
         )
