@@ -26,7 +26,7 @@ def main() -> None:
         def emit(self, record: logging.LogRecord) -> None:
             stages.append(record.getMessage())
 
-    log = logging.getLogger("graspbench_core.demo.make")
+    log = logging.getLogger("graspbench_core.demo")
     log.setLevel(logging.INFO)
     log.addHandler(_Grab())
     load_before = os.getloadavg()[0]  # before generating: what the other users were doing

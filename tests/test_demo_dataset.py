@@ -206,6 +206,31 @@ def test_reconstructions_have_the_intended_chamfer(demo: Path, proxies) -> None:
     assert med["neuralangelo"] < med["instant-ngp"]
 
 
+def _topology(mesh: trimesh.Trimesh) -> tuple[int, int]:
+    """(connected components, total genus) of a closed mesh (Euler: V - E + F = 2 (C - g))."""
+    n = len(mesh.split(only_watertight=False))
+    return n, (2 * n - mesh.euler_number) // 2
+
+
+def test_high_fidelity_reconstructions_keep_thin_walls(demo: Path, proxies) -> None:
+    """No perforated wall, no lost or floating piece: same components and genus as the GT on the
+    thin-walled objects (bowl 3 mm, scissors' 4 mm blades, mug 5 mm, the soup can's rims)."""
+    from graspbench_core.demo.reconstructions import wall_thickness_mm
+
+    thin = []
+    for i in SUBSET:
+        gt_mm = proxies[i].mesh.copy()
+        gt_mm.apply_scale(1000.0)
+        if wall_thickness_mm(gt_mm) < 6.0:
+            thin.append(i)
+    assert thin == [4, 13, 14, 17]
+    assert _topology(proxies[13].mesh) == (1, 0) and _topology(proxies[14].mesh) == (1, 1)
+    for m in ("neuralangelo", "bakedsdf", "realitycapture"):
+        for i in thin:
+            rec = trimesh.load(demo / "recon" / m / f"obj_{i:06d}.ply", force="mesh")
+            assert _topology(rec) == _topology(proxies[i].mesh), (m, i, _topology(rec))
+
+
 def _te_mm(demo: Path, name: str) -> np.ndarray:
     ds = BopDataset(demo, split="test")
     ests = read_results(demo / "results" / f"{name}_ycbvdemo-test.csv")

@@ -541,8 +541,9 @@ def _scissors(size, tip_x: float) -> _Design:
     ring_l = _ellipse_poly(-28.0, -70.0, 20.0, 30.0).difference(
         _ellipse_poly(-28.0, -70.0, 12.0, 21.0)
     )
-    ring_r = _ellipse_poly(22.0, -h2 + 28.77, 26.0, 28.77).difference(
-        _ellipse_poly(22.0, -h2 + 28.77, 17.0, 20.0)
+    # the rings stay 8 mm apart: a narrower gap is bridged by any smoothing reconstruction
+    ring_r = _ellipse_poly(24.0, -h2 + 28.77, 24.0, 28.77).difference(
+        _ellipse_poly(24.0, -h2 + 28.77, 15.5, 20.0)
     )
     shank_l = shapely.geometry.LineString([(0.0, -5.0), (-22.0, -45.0)]).buffer(6.0)
     shank_r = shapely.geometry.LineString([(0.0, -5.0), (18.0, -48.0)]).buffer(6.0)

@@ -37,6 +37,7 @@ __all__ = [
     "reconstruct",
     "reconstruct_all",
     "surface_distances_m",
+    "wall_thickness_mm",
 ]
 
 log = logging.getLogger(__name__)
@@ -59,13 +60,20 @@ class ArtifactProfile:
     hole_fill_mm: float = 0.0
     """Morphological closing radius: fills gaps and handle holes narrower than twice this."""
     cavity_fill_mm: float = 0.0
-    """Cavities are filled up to this depth below the convex hull (0: not filled at all)."""
+    """Cavities are filled beyond this depth from their opening, measured through the cavity
+    (the unseen bottom of a cup is filled, from the bottom up; 0: not filled at all)."""
     thin_loss_mm: float = 0.0
     """Morphological opening radius: parts thinner than twice this disappear."""
     scale_bias: float = 0.0
     """Relative scale error of the whole reconstruction (0.01 = 1 % too large)."""
     n_floaters: int = 0
     """Small blobs floating near the surface."""
+    max_inward_mm: float = np.inf
+    """The surface never retreats more than this inside the GT's (high-fidelity methods keep
+    thin walls whole: smoothing and noise would otherwise perforate a 3 mm wall)."""
+    keeps_thin_walls: bool = False
+    """High fidelity: the SDF grid resolves the object's thin walls and the surface retreats at
+    most ``max_inward_mm`` (walls stay whole; the genus is kept)."""
     chamfer_median_mm: tuple[float, float] = (0.0, np.inf)
     """Intended range of the median (over the 21 objects) symmetric Chamfer distance to the GT."""
     chamfer_max_mm: float = np.inf
@@ -112,6 +120,8 @@ PROFILES: dict[str, ArtifactProfile] = {
             noise_mm=0.15,
             noise_wavelength_mm=12.0,
             scale_bias=0.003,
+            max_inward_mm=0.6,
+            keeps_thin_walls=True,
             chamfer_median_mm=(0.4, 1.0),
             chamfer_max_mm=1.5,
         ),
@@ -154,6 +164,8 @@ PROFILES: dict[str, ArtifactProfile] = {
             noise_wavelength_mm=5.0,
             cavity_fill_mm=35.0,
             scale_bias=-0.005,
+            max_inward_mm=0.6,
+            keeps_thin_walls=True,
             chamfer_median_mm=(0.45, 1.1),
             chamfer_max_mm=4.0,
         ),
@@ -185,6 +197,11 @@ PROFILES: dict[str, ArtifactProfile] = {
 
 _TARGET_VOXELS = 90_000
 _PAD_MM = 24.0
+_WALL_SAMPLES = 2000
+_WALL_PERCENTILE = 5.0
+_VOXELS_PER_WALL = 2.0
+"""The grid pitch is at most the thin-wall thickness over this: the voxelised GT keeps every
+wall at least two voxels thick (a coarser grid perforates a 3 mm bowl wall)."""
 _MAX_FACES = 6000
 
 
@@ -224,8 +241,9 @@ class _Grid:
     pitch_mm: float
     sdf_mm: np.ndarray
     """Signed distance, positive outside."""
-    hull_depth_mm: np.ndarray
-    """Depth below the convex hull's surface inside the hull (not meaningful outside it)."""
+    cavity_depth_mm: np.ndarray
+    """Inside the convex hull but outside the object: distance from the hull's outside through
+    the free space (how deep in a cavity), capped at ``_CAVITY_DEPTH_CAP_MM``; 0 elsewhere."""
 
 
 def _occupancy(mesh_mm: trimesh.Trimesh, axes: list[np.ndarray]) -> np.ndarray:
@@ -254,12 +272,32 @@ def _occupancy(mesh_mm: trimesh.Trimesh, axes: list[np.ndarray]) -> np.ndarray:
     return inside.reshape(len(axes[0]), len(axes[1]), nz)
 
 
-def _grid(mesh_mm: trimesh.Trimesh) -> _Grid:
-    lo, hi = mesh_mm.bounds
-    ext = hi - lo
+def wall_thickness_mm(mesh_mm: trimesh.Trimesh, *, percentile: float = _WALL_PERCENTILE) -> float:
+    """Thickness (mm) of the thin walls of a closed mesh (mm): the ``percentile`` of the local
+    thickness, measured by a ray from surface samples (seeded) inward along the normal to the
+    opposite surface. A 3 mm bowl wall gives 3; a solid box gives its smallest size."""
+    pts, fid = trimesh.sample.sample_surface(mesh_mm, _WALL_SAMPLES, seed=0)
+    nrm = mesh_mm.face_normals[fid]
+    loc, idx, _ = mesh_mm.ray.intersects_location(pts - 1e-3 * nrm, -nrm, multiple_hits=False)
+    depth = np.full(len(pts), np.inf)
+    depth[idx] = np.linalg.norm(loc - pts[idx], axis=1)
+    return float(np.percentile(depth, percentile))
+
+
+def _pitch_mm(mesh_mm: trimesh.Trimesh, *, thin_walls: bool) -> float:
+    """Grid pitch: ~``_TARGET_VOXELS`` voxels, at least 8 across the thinnest size, and with
+    ``thin_walls`` at least ``_VOXELS_PER_WALL`` across the thin walls too."""
+    ext = mesh_mm.extents
     vol = float(np.prod(ext + 2 * _PAD_MM))
     pitch = float(np.clip((vol / _TARGET_VOXELS) ** (1.0 / 3.0), 0.8, 3.5))
     pitch = min(pitch, float(np.min(ext)) / 8.0)
+    if thin_walls:
+        pitch = min(pitch, wall_thickness_mm(mesh_mm) / _VOXELS_PER_WALL)
+    return pitch
+
+
+def _grid(mesh_mm: trimesh.Trimesh, pitch: float) -> _Grid:
+    lo, hi = mesh_mm.bounds
     # an irrational offset keeps the column rays off the vertices of regular meshes
     axes = [np.arange(lo[i] - _PAD_MM + 0.1372 * pitch, hi[i] + _PAD_MM, pitch) for i in range(3)]
     axes[1] = axes[1] + 0.0719 * pitch
@@ -277,8 +315,39 @@ def _grid(mesh_mm: trimesh.Trimesh) -> _Grid:
     d_out = ndimage.distance_transform_edt(~occ)
     sdf = np.where(occ, -(d_in - 0.5), d_out - 0.5) * pitch
     hull_occ = _occupancy(mesh_mm.convex_hull, axes) | occ
-    depth = (ndimage.distance_transform_edt(hull_occ) - 0.5) * pitch
-    return _Grid(axes, pitch, sdf, depth)
+    return _Grid(axes, pitch, sdf, _cavity_depth(hull_occ, occ, pitch))
+
+
+_CAVITY_DEPTH_CAP_MM = 40.0
+"""Cavity depths are measured up to this (more than any profile's ``cavity_fill_mm``)."""
+
+
+def _cavity_depth(hull_occ: np.ndarray, occ: np.ndarray, pitch: float) -> np.ndarray:
+    """Geodesic depth (mm) of each cavity voxel (in the hull, not in the object) from the free
+    space outside the hull.
+
+    Breadth-first through the cavity voxels (18-neighbourhood) from the outside: the bottom of
+    a cup is as deep as the cup, not as far as its nearest side wall. Voxels deeper than
+    ``_CAVITY_DEPTH_CAP_MM`` (or closed off) get the cap plus one pitch; 0 outside cavities.
+    """
+    cavity = hull_occ & ~occ
+    depth = np.zeros(cavity.shape)
+    if not cavity.any():
+        return depth
+    depth[cavity] = _CAVITY_DEPTH_CAP_MM + pitch
+    idx = np.argwhere(cavity)
+    lo, hi = np.maximum(idx.min(axis=0) - 1, 0), np.minimum(idx.max(axis=0) + 2, cavity.shape)
+    box = tuple(slice(int(a), int(b)) for a, b in zip(lo, hi, strict=True))
+    cav, sub = cavity[box], depth[box]  # sub is a view: filled in place
+    reached = ~hull_occ[box]  # the seeds: outside the hull
+    step = ndimage.generate_binary_structure(3, 2)
+    for k in range(1, int(np.ceil(_CAVITY_DEPTH_CAP_MM / pitch)) + 1):
+        front = ndimage.binary_dilation(reached, structure=step) & cav & ~reached
+        if not front.any():
+            break
+        sub[front] = (k - 0.5) * pitch
+        reached |= front
+    return depth
 
 
 def _closing(sdf: np.ndarray, r_mm: float, pitch: float) -> np.ndarray:
@@ -329,8 +398,8 @@ def _sdf_reconstruction(
     h = grid.pitch_mm
     sdf = grid.sdf_mm.copy()
     if prof.cavity_fill_mm > 0:
-        inside_hull = grid.hull_depth_mm > 0
-        sdf = np.where(inside_hull, np.minimum(sdf, prof.cavity_fill_mm - grid.hull_depth_mm), sdf)
+        cavity = grid.cavity_depth_mm > 0
+        sdf = np.where(cavity, np.minimum(sdf, prof.cavity_fill_mm - grid.cavity_depth_mm), sdf)
     if prof.hole_fill_mm > 0:
         sdf = _closing(sdf, prof.hole_fill_mm, h)
     if prof.thin_loss_mm > 0:
@@ -344,6 +413,8 @@ def _sdf_reconstruction(
         sdf = sdf + _noise_grid(
             ax, rng, rms_mm=prof.noise_mm, wavelength_mm=prof.noise_wavelength_mm
         )
+    if np.isfinite(prof.max_inward_mm):
+        sdf = np.minimum(sdf, grid.sdf_mm + prof.max_inward_mm)
     for c, r in _floaters(mesh_mm, rng, prof.n_floaters, h) if prof.n_floaters else []:
         lo = np.maximum(((c - r - 2 * h - origin) / h).astype(int), 0)
         hi = np.minimum(((c + r + 2 * h - origin) / h).astype(int) + 1, sdf.shape)
@@ -379,7 +450,8 @@ def reconstruct_all(
 
     Returns ``{method: mesh}`` in metres, in the GT model frame. Deterministic for the same mesh,
     methods and seed; every mesh is a closed (watertight) surface. The GT's distance grid is
-    computed once and shared by the SDF-style profiles.
+    computed once per grid pitch and shared by the SDF-style profiles (the profiles that keep
+    thin walls use a grid fine enough for the object's walls, the others a coarser one).
     """
     unknown = [m for m in methods if m not in PROFILES]
     if unknown:
@@ -388,7 +460,7 @@ def reconstruct_all(
         )
     mesh_mm = mesh_m.copy()
     mesh_mm.apply_scale(1000.0)
-    grid: _Grid | None = None
+    grids: dict[float, _Grid] = {}
     out = {}
     for method in methods:
         prof = PROFILES[method]
@@ -396,8 +468,11 @@ def reconstruct_all(
         if prof.family == "photogrammetry":
             rec = _mesh_reconstruction(mesh_mm, prof, rng)
         else:
-            grid = grid or _grid(mesh_mm)
-            rec = _sdf_reconstruction(mesh_mm, grid, prof, rng)
+            # only the profiles that keep thin walls pay for a grid fine enough to resolve them
+            pitch = _pitch_mm(mesh_mm, thin_walls=prof.keeps_thin_walls)
+            if pitch not in grids:
+                grids[pitch] = _grid(mesh_mm, pitch)
+            rec = _sdf_reconstruction(mesh_mm, grids[pitch], prof, rng)
         rec.apply_scale((1.0 + prof.scale_bias) / 1000.0)
         out[method] = rec
     return out
