@@ -189,6 +189,7 @@ def test_settled_poses_are_at_rest_without_rolling_friction(demo: Path, proxies)
 
 
 def test_reconstructions_have_the_intended_chamfer(demo: Path, proxies) -> None:
+    meta = json.loads((demo / METADATA_FILE).read_text())
     med = {}
     for m in METHODS:
         cds = []
@@ -198,6 +199,8 @@ def test_reconstructions_have_the_intended_chamfer(demo: Path, proxies) -> None:
             assert rec.is_watertight, (m, i)
             cd = chamfer_distance_mm(proxies[i].mesh, rec, n_points=1500)
             assert 0.05 < cd <= PROFILES[m].chamfer_max_mm, (m, i, cd)
+            measured = meta["reconstructions"][m]["measured_chamfer_mm"][str(i)]
+            assert abs(measured - cd) < 0.1 + 0.25 * cd, (m, i, measured, cd)  # the fast one
             cds.append(cd)
         med[m] = float(np.median(cds))
         lo, hi = PROFILES[m].chamfer_median_mm
@@ -401,3 +404,32 @@ def test_estimator_error_models_on_many_instances() -> None:
     assert np.median(te_a) < np.median(te_good) < np.median(te_bad)
     assert np.mean(te_bad[both] >= te_a[both] - 1e-9) > 0.7
     assert set(ESTIMATORS) == {"fpsynth", "mpsynth"}
+
+    # measured per-object Chamfer: the same reconstruction method, a poor object and a good one
+    def te_by_object(chamfer_mm):
+        out = synthesize_estimates(
+            insts,
+            estimator="fpsynth",
+            mesh="instant-ngp",
+            symmetries=syms,
+            diameters_m=diam,
+            seed=0,
+            chamfer_mm=chamfer_mm,
+        )
+        te_mm = np.array(
+            [
+                np.linalg.norm(e.T_c2o[:3, 3] - g.T_c2o[:3, 3])
+                for e, g in zip(out, insts, strict=True)
+            ]
+        )
+        obj = np.array([g.obj_id for g in insts])
+        return np.median(te_mm[obj == 1]) * 1000, np.median(te_mm[obj == 2]) * 1000
+
+    good, poor = te_by_object({1: 0.3, 2: 11.0})
+    assert poor > 3.0 * good  # f = 1 + cd / 1.5: 8.3 vs 1.2
+    nominal = float(np.mean(PROFILES["instant-ngp"].chamfer_median_mm))
+    assert te_by_object({1: nominal, 2: nominal}) == te_by_object(None)
+    with pytest.raises(
+        ValueError, match=r"chamfer_mm: no measured Chamfer distance for objects \[2\]"
+    ):
+        te_by_object({1: 1.0})

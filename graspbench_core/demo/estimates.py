@@ -9,9 +9,10 @@ around the GT poses with error models that mimic the two kinds of estimator (**s
   symmetric flips, ~10 % outliers.
 
 Against a reconstruction instead of the GT mesh, the noise grows with the reconstruction's
-nominal Chamfer distance and its scale bias shifts the estimate along the ray (a model too large
-is placed too far). The same random draws are used for every reference mesh (common random
-numbers), so a worse reconstruction gives larger errors instance by instance, not just on average.
+Chamfer distance to the GT (measured per object when given, else the profile's nominal one) and
+its scale bias shifts the estimate along the ray (a model too large is placed too far). The
+same random draws are used for every reference mesh (common random numbers), so a worse
+reconstruction gives larger errors instance by instance, not just on average.
 """
 
 from __future__ import annotations
@@ -125,17 +126,24 @@ def synthesize_estimates(
     symmetries: Mapping[int, np.ndarray],
     diameters_m: Mapping[int, float],
     seed: int,
+    chamfer_mm: Mapping[int, float] | None = None,
 ) -> list[Estimate]:
     """One synthetic estimate per GT instance (same order), ``T_c2o`` in metres.
 
     ``symmetries[obj_id]`` is the (S, 4, 4) set of symmetry transforms with the identity first
-    (:func:`graspbench_core.symmetries.symmetry_transforms`). Deterministic for the same inputs.
+    (:func:`graspbench_core.symmetries.symmetry_transforms`). ``chamfer_mm[obj_id]``: the
+    measured Chamfer distance of the reference ``mesh`` of that object to its GT (default: the
+    profile's nominal one for every object). Deterministic for the same inputs.
     """
     if estimator not in ESTIMATORS:
         raise ValueError(f"unknown estimator {estimator!r}; expected one of {list(ESTIMATORS)}")
     prof = ESTIMATORS[estimator]
-    cd_mm, scale_bias = _mesh_quality(mesh)
-    f = 1.0 + cd_mm / prof.recon_scale_mm
+    nominal_cd_mm, scale_bias = _mesh_quality(mesh)
+    if mesh == "gt" or chamfer_mm is None:
+        chamfer_mm = {}
+    missing = sorted({i.obj_id for i in instances} - set(chamfer_mm)) if chamfer_mm else []
+    if missing:
+        raise ValueError(f"chamfer_mm: no measured Chamfer distance for objects {missing}")
     rng = np.random.default_rng([seed, list(ESTIMATORS).index(estimator)])
     per_image: dict[tuple[int, int], int] = {}
     for inst in instances:
@@ -153,6 +161,7 @@ def synthesize_estimates(
         k_flip = rng.uniform()
         score_u = rng.uniform()
 
+        f = 1.0 + chamfer_mm.get(inst.obj_id, nominal_cd_mm) / prof.recon_scale_mm
         T_gt = inst.T_c2o
         R, t = T_gt[:3, :3].copy(), T_gt[:3, 3].copy()
         syms = np.asarray(symmetries.get(inst.obj_id, np.eye(4)[None]))

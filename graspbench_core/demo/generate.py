@@ -25,7 +25,7 @@ from ..transforms import invert
 from .estimates import ESTIMATORS, GtInstance, synthesize_estimates
 from .layout import CONFIG_FILE, DATASET_NAME, DEMO_VERSION, METADATA_FILE, SPLIT
 from .objects import ProxyObject, build_proxies, proxy_diameter_m
-from .reconstructions import PROFILES, reconstruct_all
+from .reconstructions import PROFILES, chamfer_estimate_mm, reconstruct_all, surface_samples
 from .scenes import CAMERA_K, IMAGE_SIZE, make_scenes
 
 __all__ = ["write_dataset"]
@@ -122,10 +122,14 @@ def _generate(
     t_obj = time.perf_counter()
 
     recon_info: dict[str, dict[int, ModelInfo]] = {m: {} for m in methods}
+    chamfer: dict[str, dict[int, float]] = {m: {} for m in methods}
     for i, p in proxies.items():
+        gt_samples = surface_samples(p.mesh, seed=i)
         for m, rec in reconstruct_all(p.mesh, seed=seed * 1000 + i, methods=tuple(methods)).items():
             _write_mesh(tmp / "recon" / m / f"obj_{i:06d}.ply", rec)
             recon_info[m][i] = _model_info(i, rec, p)
+            cd = chamfer_estimate_mm(p.mesh, rec, seed=i, samples_a=gt_samples)
+            chamfer[m][i] = round(cd, 4)  # the estimates scale their errors with it
     for m in methods:
         write_models_info(tmp / "recon" / m / "models_info.json", recon_info[m])
     t_rec = time.perf_counter()
@@ -162,7 +166,13 @@ def _generate(
     for est in ESTIMATORS:
         for mesh in ["gt", *methods]:
             ests = synthesize_estimates(
-                instances, estimator=est, mesh=mesh, symmetries=syms, diameters_m=diam, seed=seed
+                instances,
+                estimator=est,
+                mesh=mesh,
+                symmetries=syms,
+                diameters_m=diam,
+                seed=seed,
+                chamfer_mm=chamfer.get(mesh),
             )
             name = f"{est}-{mesh}_{DATASET_NAME}-{SPLIT}.csv"
             write_results(tmp / "results" / name, ests)
@@ -193,6 +203,7 @@ def _generate(
                 "artifacts": PROFILES[m].description,
                 "intended_chamfer_median_mm": list(PROFILES[m].chamfer_median_mm),
                 "intended_chamfer_max_mm": PROFILES[m].chamfer_max_mm,
+                "measured_chamfer_mm": {str(i): cd for i, cd in chamfer[m].items()},
                 "scale_bias": PROFILES[m].scale_bias,
             }
             for m in methods
@@ -253,8 +264,9 @@ def write_dataset(
             "recon/<method>/models_info.json: bounding box and diameter of the "
             "reconstruction itself, symmetries of the GT object it reconstructs.",
             "Estimates are synthetic: drawn around the GT poses with the error models in "
-            "'estimators'; against a reconstruction they grow with its nominal Chamfer "
-            "distance and scale bias.",
+            "'estimators'; against a reconstruction they grow with that object's measured "
+            "Chamfer distance to its GT (reconstructions.<method>.measured_chamfer_mm: 300 "
+            "points each way against dense samples, a fast estimate) and the scale bias.",
         ],
         **content,
     }
