@@ -35,8 +35,9 @@ How it works (:func:`fetch`):
 3. **Extract** only the needed subtree into a temporary folder beside the target, check it
    (``models_info.json`` parses and every listed object has its ``.ply``; every gripper has a
    ``model.urdf`` whose meshes all exist), then move it into place with ``os.replace``: a
-   failure at any step leaves no half-written folder. A corrupt archive or one without the
-   expected folder is deleted (downloading it again would not help).
+   failure at any step leaves no half-written folder, and the nine gripper folders are
+   installed all together or not at all (a failed rename puts the old ones back). A corrupt
+   archive or one without the expected folder is deleted (downloading it again would not help).
 
 The library never prints; errors are :class:`FetchError` subclasses naming the URL / file and
 what was expected.
@@ -616,20 +617,32 @@ def _staging_dir(beside: Path) -> Iterator[Path]:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _install_dir(staged: Path, target: Path) -> None:
-    """Move ``staged`` to ``target`` with renames; an existing ``target`` is replaced."""
-    if target.exists():
-        old = target.with_name(f".{target.name}.old-{os.getpid()}")
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(target, old)
-        try:
-            os.replace(staged, target)
-        except BaseException:
-            os.replace(old, target)
-            raise
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(staged, target)
+def _install_all(staged: dict[str, Path], root: Path) -> None:
+    """Move every ``staged`` entry (folder or file) to ``root / name``: all of them or none.
+
+    Existing entries are first moved aside into one hidden folder in ``root``; if any rename
+    fails, the entries already put in place go back to staging and the old ones are restored,
+    so a failure never leaves old and new grippers mixed. Renames only (same file system).
+    """
+    aside = Path(tempfile.mkdtemp(dir=root, prefix=".graspbench-old-"))
+    moved_aside: list[str] = []
+    installed: list[str] = []
+    try:
+        for name in staged:
+            if (root / name).exists():
+                os.replace(root / name, aside / name)
+                moved_aside.append(name)
+        for name, entry in staged.items():
+            os.replace(entry, root / name)
+            installed.append(name)
+    except BaseException:
+        for name in reversed(installed):
+            os.replace(root / name, staged[name])
+        for name in reversed(moved_aside):
+            os.replace(aside / name, root / name)
+        shutil.rmtree(aside, ignore_errors=True)
+        raise
+    shutil.rmtree(aside, ignore_errors=True)
 
 
 def _marker(target: Path) -> dict:
@@ -880,11 +893,11 @@ def fetch(
                 _write_marker(folder, target=target, url=url, sha256=result.sha256)
             if progress is not None:
                 progress(FetchProgress("install", 0, None, message=f"installing into {root}"))
-            for name, folder in staged.items():
-                _install_dir(folder, root / name)
+            entries = dict(staged)
             lic = staging / "LICENSE-burg-toolkit.md"
             if lic.is_file():
-                os.replace(lic, root / lic.name)
+                entries[lic.name] = lic
+            _install_all(entries, root)
     except ArchiveError:
         archive_path.unlink(missing_ok=True)
         raise

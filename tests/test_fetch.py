@@ -10,6 +10,7 @@ import argparse
 import hashlib
 import io
 import json
+import os
 import socket
 import tarfile
 import threading
@@ -364,6 +365,49 @@ def test_grippers_tar_gz_into_registry_layout(server: Server, tmp_path: Path) ->
     assert (out / "LICENSE-burg-toolkit.md").read_bytes() == members["burg-toolkit-dev/LICENSE.md"]
     assert "GRASPBENCH_GRIPPERS=" + str(out) in result.usage
     assert "--grippers " + str(out) in result.usage
+
+
+def test_gripper_install_is_all_or_nothing(
+    server: Server, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A rename failing midway (the fifth gripper) leaves the nine old grippers, not a mix."""
+    import graspbench_core.fetch as fetch_mod
+
+    out = tmp_path / "g"
+    old_url = server.serve("/old.zip", zip_bytes(gripper_members()))
+    fetch("grippers", out, url=old_url, **FAST)
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert len(before) >= 9 * 3 + 1
+
+    new_members = {
+        k: v + b"# new\n" if k.endswith(".obj") else v for k, v in gripper_members().items()
+    }
+    new_url = server.serve("/new.zip", zip_bytes(new_members))
+    real_replace = os.replace
+    fail_on = out / GRIPPER_NAMES[4]
+    calls: list[Path] = []
+
+    def flaky_replace(src, dst) -> None:
+        if Path(dst) == fail_on and ".graspbench-fetch-" in str(src):
+            calls.append(Path(dst))
+            raise OSError(f"simulated failure moving {src} to {dst}")
+        real_replace(src, dst)
+
+    monkeypatch.setattr(fetch_mod.os, "replace", flaky_replace)
+    with pytest.raises(OSError, match="simulated failure"):
+        fetch("grippers", out, url=new_url, force=True, **FAST)
+    monkeypatch.setattr(fetch_mod.os, "replace", real_replace)
+    assert calls == [fail_on]  # it failed midway: four new grippers were already in place
+    after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    downloads = {k for k in after if k.parts[0] == DOWNLOADS_DIRNAME}
+    assert {k: v for k, v in after.items() if k not in downloads} == before  # all old ones
+    assert not [
+        p for p in out.iterdir() if p.name.startswith((".graspbench-old-", ".graspbench-fetch-"))
+    ]
+
+    fetch("grippers", out, url=new_url, force=True, **FAST)  # and then all new ones
+    for name in GRIPPER_NAMES:
+        assert (out / name / "meshes" / "base.obj").read_bytes().endswith(b"# new\n")
 
 
 def test_grippers_archive_missing_a_gripper(server: Server, tmp_path: Path) -> None:
