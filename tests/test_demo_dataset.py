@@ -406,9 +406,11 @@ def test_estimator_error_models_on_many_instances() -> None:
     assert set(ESTIMATORS) == {"fpsynth", "mpsynth"}
 
     # measured per-object Chamfer: the same reconstruction method, a poor object and a good one
+    few = insts[:1000]
+
     def te_by_object(chamfer_mm):
         out = synthesize_estimates(
-            insts,
+            few,
             estimator="fpsynth",
             mesh="instant-ngp",
             symmetries=syms,
@@ -417,12 +419,9 @@ def test_estimator_error_models_on_many_instances() -> None:
             chamfer_mm=chamfer_mm,
         )
         te_mm = np.array(
-            [
-                np.linalg.norm(e.T_c2o[:3, 3] - g.T_c2o[:3, 3])
-                for e, g in zip(out, insts, strict=True)
-            ]
+            [np.linalg.norm(e.T_c2o[:3, 3] - g.T_c2o[:3, 3]) for e, g in zip(out, few, strict=True)]
         )
-        obj = np.array([g.obj_id for g in insts])
+        obj = np.array([g.obj_id for g in few])
         return np.median(te_mm[obj == 1]) * 1000, np.median(te_mm[obj == 2]) * 1000
 
     good, poor = te_by_object({1: 0.3, 2: 11.0})

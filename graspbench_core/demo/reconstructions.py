@@ -201,6 +201,8 @@ PROFILES: dict[str, ArtifactProfile] = {
 
 _TARGET_VOXELS = 90_000
 _PAD_MM = 24.0
+_FINE_PAD_MM = 8.0
+"""Padding of the thin-wall grid: its profiles only blur (<= 1.5 mm) and add noise."""
 _WALL_SAMPLES = 2000
 _WALL_PERCENTILE = 5.0
 _VOXELS_PER_WALL = 2.0
@@ -288,22 +290,27 @@ def wall_thickness_mm(mesh_mm: trimesh.Trimesh, *, percentile: float = _WALL_PER
     return float(np.percentile(depth, percentile))
 
 
-def _pitch_mm(mesh_mm: trimesh.Trimesh, *, thin_walls: bool) -> float:
-    """Grid pitch: ~``_TARGET_VOXELS`` voxels, at least 8 across the thinnest size, and with
-    ``thin_walls`` at least ``_VOXELS_PER_WALL`` across the thin walls too."""
+def _grid_spec(mesh_mm: trimesh.Trimesh, *, thin_walls: bool) -> tuple[float, float]:
+    """(pitch, padding) of the SDF grid, mm: ~``_TARGET_VOXELS`` voxels with ``_PAD_MM`` of
+    free space around (room for floaters and closings), at least 8 voxels across the thinnest
+    size. With ``thin_walls`` (profiles without floaters or closings) also at least
+    ``_VOXELS_PER_WALL`` voxels across the thin walls, with ``_FINE_PAD_MM`` of padding (when
+    that is much finer than the coarse grid; else the coarse grid serves both)."""
     ext = mesh_mm.extents
     vol = float(np.prod(ext + 2 * _PAD_MM))
     pitch = float(np.clip((vol / _TARGET_VOXELS) ** (1.0 / 3.0), 0.8, 3.5))
     pitch = min(pitch, float(np.min(ext)) / 8.0)
     if thin_walls:
-        pitch = min(pitch, wall_thickness_mm(mesh_mm) / _VOXELS_PER_WALL)
-    return pitch
+        fine = wall_thickness_mm(mesh_mm) / _VOXELS_PER_WALL
+        if fine < 0.85 * pitch:
+            return fine, _FINE_PAD_MM
+    return pitch, _PAD_MM
 
 
-def _grid(mesh_mm: trimesh.Trimesh, pitch: float) -> _Grid:
+def _grid(mesh_mm: trimesh.Trimesh, pitch: float, pad: float) -> _Grid:
     lo, hi = mesh_mm.bounds
     # an irrational offset keeps the column rays off the vertices of regular meshes
-    axes = [np.arange(lo[i] - _PAD_MM + 0.1372 * pitch, hi[i] + _PAD_MM, pitch) for i in range(3)]
+    axes = [np.arange(lo[i] - pad + 0.1372 * pitch, hi[i] + pad, pitch) for i in range(3)]
     axes[1] = axes[1] + 0.0719 * pitch
     occ = _occupancy(mesh_mm, axes)
     vol_occ = occ.sum() * pitch**3
@@ -464,7 +471,7 @@ def reconstruct_all(
         )
     mesh_mm = mesh_m.copy()
     mesh_mm.apply_scale(1000.0)
-    grids: dict[float, _Grid] = {}
+    grids: dict[tuple[float, float], _Grid] = {}
     out = {}
     for method in methods:
         prof = PROFILES[method]
@@ -473,10 +480,10 @@ def reconstruct_all(
             rec = _mesh_reconstruction(mesh_mm, prof, rng)
         else:
             # only the profiles that keep thin walls pay for a grid fine enough to resolve them
-            pitch = _pitch_mm(mesh_mm, thin_walls=prof.keeps_thin_walls)
-            if pitch not in grids:
-                grids[pitch] = _grid(mesh_mm, pitch)
-            rec = _sdf_reconstruction(mesh_mm, grids[pitch], prof, rng)
+            spec = _grid_spec(mesh_mm, thin_walls=prof.keeps_thin_walls)
+            if spec not in grids:
+                grids[spec] = _grid(mesh_mm, *spec)
+            rec = _sdf_reconstruction(mesh_mm, grids[spec], prof, rng)
         rec.apply_scale((1.0 + prof.scale_bias) / 1000.0)
         out[method] = rec
     return out
