@@ -3,6 +3,10 @@
 - The object's collision shape is a convex decomposition of its mesh (V-HACD through
   ``pybullet.vhacd``), computed once and cached on disk by :func:`meshes.mesh_content_hash`
   (``$GRASPBENCH_CACHE/vhacd/<hash>.obj``). A convex mesh is used as its own single hull.
+  V-HACD's hulls come from a voxel grid and stand 2-4 mm proud of the scan (the physical object
+  would be that much bigger than the mesh grasps are planned on), so each hull is refitted: it
+  becomes the convex hull of the mesh's own vertices that lie inside it. The union of the
+  refitted hulls has the mesh's exact extents and every vertex of the mesh.
 - The gripper is loaded once (:func:`gripper_models.load_gripper`) with a fixed mount
   constraint that drives it (free-floating gripper, no arm, no ground plane).
 - :meth:`PhysicsWorld.reset` restores the state saved right after building
@@ -35,7 +39,7 @@ from .meshes import mesh_content_hash
 from .tolerances import tol
 from .transforms import make_transform, matrix_to_quat_xyzw, quat_xyzw_to_matrix
 
-__all__ = ["PhysicsParams", "PhysicsWorld", "convex_decomposition"]
+__all__ = ["PhysicsParams", "PhysicsWorld", "convex_decomposition", "refit_hulls"]
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +48,8 @@ VHACD_INPUT_FACES = 3000
 otherwise; the decomposition of the decimated mesh is within a millimetre of the scan's)."""
 VHACD_PARAMS = {"resolution": 50000, "depth": 8, "maxNumVerticesPerCH": 64}
 """``pybullet.vhacd`` parameters (part of the cache key)."""
+_DECOMPOSITION_VERSION = "refit1"
+"""Bumped when the post-processing of V-HACD's hulls changes (part of the cache key)."""
 MOUNT_FORCE_N = 1000.0
 """Maximum force of the constraint that carries the free-floating gripper (N). The trial passes
 it on every mount move (before, the moves fell back to ``move_mount``'s own 1000 N default while
@@ -92,7 +98,7 @@ def convex_decomposition(mesh: trimesh.Trimesh, *, name: str = "mesh") -> Path:
             "object needs a volume"
         )
     params_key = "-".join(f"{k}{v}" for k, v in sorted(VHACD_PARAMS.items()))
-    key = f"{mesh_content_hash(mesh)}-f{VHACD_INPUT_FACES}-{params_key}"
+    key = f"{mesh_content_hash(mesh)}-f{VHACD_INPUT_FACES}-{params_key}-{_DECOMPOSITION_VERSION}"
     out = _cache_root() / f"{key}.obj"
     if out.is_file() and out.stat().st_size > 0:
         return out
@@ -112,10 +118,15 @@ def convex_decomposition(mesh: trimesh.Trimesh, *, name: str = "mesh") -> Path:
                     1.0 - VHACD_INPUT_FACES / len(mesh.faces),
                 )
                 src = trimesh.Trimesh(vertices=v, faces=f, process=True)
-            src_path = tmp_dir / "in.obj"
+            src_path, raw_path = tmp_dir / "in.obj", tmp_dir / "vhacd.obj"
             src.export(src_path, file_type="obj")
             with _silenced_stdout():
-                pb.vhacd(str(src_path), str(tmp_out), str(tmp_dir / "vhacd.log"), **VHACD_PARAMS)
+                pb.vhacd(str(src_path), str(raw_path), str(tmp_dir / "vhacd.log"), **VHACD_PARAMS)
+            raw = _read_obj_hulls(raw_path) if raw_path.is_file() else []
+            if not raw:
+                raise ValueError(f"{name}: convex decomposition (V-HACD) produced no hulls")
+            hulls = refit_hulls(raw, np.asarray(mesh.vertices, dtype=np.float64))
+            _write_obj_hulls(tmp_out, hulls)
         if not tmp_out.is_file() or "\nv " not in "\n" + tmp_out.read_text():
             raise ValueError(f"{name}: convex decomposition (V-HACD) produced no hulls")
         tmp_out.replace(out)
@@ -127,6 +138,65 @@ def convex_decomposition(mesh: trimesh.Trimesh, *, name: str = "mesh") -> Path:
             tmp_out.unlink()
     log.info("%s: convex decomposition cached at %s", name, out)
     return out
+
+
+def _read_obj_hulls(path: Path) -> list[NDArray[np.float64]]:
+    """The vertices of each ``o`` group of a V-HACD OBJ file (one group per convex hull)."""
+    vertices: list[list[float]] = []
+    groups: list[list[int]] = []
+    for line in path.read_text().splitlines():
+        if line.startswith("o "):
+            groups.append([])
+        elif line.startswith("v "):
+            vertices.append([float(x) for x in line.split()[1:4]])
+        elif line.startswith("f "):
+            if not groups:
+                groups.append([])
+            groups[-1].extend(int(t.split("/")[0]) - 1 for t in line.split()[1:])
+    V = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    return [V[np.unique(g)] for g in groups if len(g) >= 3]
+
+
+def refit_hulls(
+    hull_vertices: list[NDArray[np.float64]], mesh_vertices_m: NDArray[np.float64]
+) -> list[trimesh.Trimesh]:
+    """Each hull replaced by the convex hull of the mesh vertices inside it (object frame, m).
+
+    A vertex inside no hull (rare) joins the hull it is closest to being inside. A hull with
+    fewer than four (or only coplanar) vertices of its own keeps its V-HACD shape.
+    """
+    hulls = [trimesh.convex.convex_hull(v) for v in hull_vertices]
+    X = np.asarray(mesh_vertices_m, dtype=np.float64)
+    violation = np.empty((len(X), len(hulls)))  # how far outside each hull (<= 0: inside)
+    for k, h in enumerate(hulls):
+        n = h.face_normals
+        d = np.einsum("ij,ij->i", n, h.triangles[:, 0])
+        violation[:, k] = np.max(X @ n.T - d, axis=1)
+    inside = violation <= 0.0
+    lost = ~inside.any(axis=1)
+    inside[lost, np.argmin(violation[lost], axis=1)] = True
+    out = []
+    for k, h in enumerate(hulls):
+        own = X[inside[:, k]]
+        refit = None
+        if len(own) >= 4:
+            try:
+                refit = trimesh.convex.convex_hull(own)
+            except Exception:  # coplanar points: qhull refuses
+                refit = None
+        out.append(refit if refit is not None and refit.volume > 0 else h)
+    return out
+
+
+def _write_obj_hulls(path: Path, hulls: list[trimesh.Trimesh]) -> None:
+    """One OBJ with an ``o convex_<k>`` group per hull (what PyBullet reads as a compound)."""
+    lines, base = [], 1
+    for k, h in enumerate(hulls):
+        lines.append(f"o convex_{k}")
+        lines.extend(f"v {x!r} {y!r} {z!r}" for x, y, z in np.asarray(h.vertices).tolist())
+        lines.extend(f"f {a + base} {b + base} {c + base}" for a, b, c in h.faces.tolist())
+        base += len(h.vertices)
+    path.write_text("\n".join(lines) + "\n")
 
 
 @dataclass(frozen=True)

@@ -448,3 +448,23 @@ def test_whole_lift_runs_the_lift_and_hold_with_the_same_outcome(grippers_dir):
     assert 0.0 < rise[0] < 0.02
     assert rise[1] == pytest.approx(TrialSettings().lift_height_m, abs=2e-3)
     assert whole.n_steps > fast.n_steps
+
+
+def test_the_physical_object_is_the_mesh_not_an_inflated_hull(ycbv_dir):
+    """V-HACD's voxel hulls stand 2-4 mm proud of a scan; the refitted decomposition is built
+    from the mesh's own vertices: same extents, and every vertex is inside the union."""
+    from graspbench_core.physics_world import _read_obj_hulls
+
+    mug = load_object_mesh(ycbv_dir / "models" / "obj_000014.ply")
+    hulls = [trimesh.convex.convex_hull(v) for v in _read_obj_hulls(convex_decomposition(mug))]
+    assert len(hulls) > 1  # the handle's hole stays open
+    union = trimesh.util.concatenate(hulls)
+    np.testing.assert_allclose(union.bounds, mug.bounds, atol=1e-6)
+    _, d, _ = trimesh.proximity.closest_point(mug, union.vertices)
+    assert d.max() < 1e-6  # hull vertices are mesh vertices
+    X = np.asarray(mug.vertices)
+    outside = np.full(len(X), np.inf)
+    for h in hulls:
+        n, p0 = h.face_normals, h.triangles[:, 0]
+        outside = np.minimum(outside, np.max(X @ n.T - np.einsum("ij,ij->i", n, p0), axis=1))
+    assert outside.max() < 1e-6
