@@ -428,7 +428,19 @@ class InspectorData:
                     self.store_path / "grasps" / mesh_source / gripper / f"obj_{obj_id:06d}.npz"
                 )
                 if cached.is_file():
-                    return GraspSet.load(cached)
+                    grasps = GraspSet.load(cached)
+                    spec = self.gripper(gripper)
+                    if (grasps.gripper_model_source, grasps.gripper_urdf_hash) == (
+                        spec.model_source,
+                        spec.urdf_hash,
+                    ):
+                        return grasps
+                    self.add_problem(
+                        f"{cached}: sampled for another {gripper} model "
+                        f"({grasps.gripper_model_source or 'unknown'}) than the inspector's "
+                        f"({spec.model_source}); candidates are sampled anew, so their ids "
+                        "do not match the store's rows"
+                    )
             n, seed = self._store_sampling()
             return sample_antipodal_grasps(
                 self.mesh(mesh_source, obj_id),

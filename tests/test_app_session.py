@@ -398,3 +398,26 @@ def test_store_outcomes_are_shown_and_a_mismatch_is_flagged(
     finally:
         s2.close()
         s2.client.server.stop()
+
+
+def test_a_store_candidate_set_of_another_gripper_model_is_not_used(
+    data, tmp_path: Path, ycbv_dir: Path, grippers_dir: Path
+) -> None:
+    """The runner's cached candidates are reused only for the same gripper model; otherwise the
+    page says so (grasp ids would not mean the store's) and samples its own."""
+    from graspbench_core.store import ResultsStore
+
+    obj_id = data.image_instances(*data.images[0])[0].obj_id
+    own = data.grasps("gt", "franka", obj_id)
+    assert own.gripper_model_source == "real"
+    ResultsStore.open(tmp_path / "store", config_hash="h")
+    path = tmp_path / "store" / "grasps" / "gt" / "franka" / f"obj_{obj_id:06d}.npz"
+    dataclasses.replace(own, gripper_model_source="approximate", gripper_urdf_hash="x").save(path)
+    d2 = InspectorData(
+        ycbv_dir, results=[GDRNPP], grippers_dir=grippers_dir, store=tmp_path / "store",
+        n_candidates=data.n_candidates,
+    )  # fmt: skip
+    again = d2.grasps("gt", "franka", obj_id)
+    assert again.gripper_model_source == "real"
+    np.testing.assert_array_equal(again.T_o2g, own.T_o2g)
+    assert any("sampled for another franka model (approximate)" in p for p in d2.problems)
