@@ -210,3 +210,12 @@ def test_cli_bad_input_is_a_clear_error(tmp_path: Path, ycbv_dir: Path, capsys) 
     err = capsys.readouterr().err
     assert f"{bad} line 2: R must have 9 space-separated numbers, got 8" in err
     assert not (tmp_path / "o.csv").exists()
+    # a slightly sheared R: refused, unless --orthonormalize asks to fix it
+    bad.write_text(
+        "scene_id,im_id,obj_id,score,R,t,time\n48,1,1,0.9,1 0.02 0 0 1 0 0 0 1,1 2 600,0.1\n"
+    )
+    argv = ["pose-errors", "--dataset", str(ycbv_dir), "--results", str(bad)]
+    assert main([*argv, "--out", str(tmp_path / "o.csv")]) == 1
+    assert "rotation is not orthonormal" in capsys.readouterr().err
+    assert main([*argv, "--out", str(tmp_path / "o.csv"), "--orthonormalize"]) == 0
+    assert (tmp_path / "o.csv").is_file()

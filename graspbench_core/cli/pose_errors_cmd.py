@@ -18,6 +18,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--results", required=True, type=Path, help="BOP results CSV")
     p.add_argument("--split", default="test", help="split folder (default: test)")
     p.add_argument("--out", required=True, type=Path, help="output table: .csv or .parquet")
+    p.add_argument(
+        "--orthonormalize",
+        action="store_true",
+        help="replace a results rotation that is not orthonormal by the nearest rotation "
+        "instead of refusing the file",
+    )
     p.set_defaults(func=run)
 
 
@@ -44,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"note: {exc}")
     t0 = time.perf_counter()
-    estimates = read_results(args.results)  # cheap: fail on a bad file before the heavy work
+    # cheap: fail on a bad file before the heavy work
+    estimates = read_results(args.results, orthonormalize=args.orthonormalize)
     dataset = BopDataset(args.dataset, split=args.split)
     instances = dataset.instances()
     print(
