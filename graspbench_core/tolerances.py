@@ -89,6 +89,14 @@ class Tolerances:
     """A gripper model that opens this much less than its published maximum width is noted in
     the log (its measured maximum is used; metres)."""
 
+    demo_rest_move_m: float = 5e-4
+    """Demo scene settling: bodies are at rest when no bounding-box corner moves more than this
+    in 0.25 s, twice in a row (a window, not the velocity: contacts jitter in place; metres)."""
+
+    demo_rest_drift_m: float = 1e-3
+    """Demo scene settling: a settled scene is kept only when, simulated 1 s more undamped and
+    without rolling friction, no bounding-box corner moves more than this (metres)."""
+
 
 tol = Tolerances()
 """The tolerances in force. Tests may compare against these, never against literals."""

@@ -32,6 +32,7 @@ from graspbench_core.demo.reconstructions import (
 )
 from graspbench_core.pose_errors import te
 from graspbench_core.symmetries import symmetry_transforms
+from graspbench_core.tolerances import tol
 from graspbench_core.transforms import rotation_about_axis
 
 SUBSET = (2, 4, 10, 13, 14, 17)  # box, can, banana, bowl, mug, scissors
@@ -184,7 +185,8 @@ def test_settled_poses_are_at_rest_without_rolling_friction(demo: Path, proxies)
         drift_mm = settle_drift_m(proxies, objs, seconds=1.0, rolling_friction=0.0) * 1000
         assert drift_mm.shape == (len(objs),)
         drifts += list(drift_mm)
-        assert np.all(drift_mm < 3.0), (sid, [o.obj_id for o in objs], drift_mm)
+        limit_mm = 3 * tol.demo_rest_drift_m * 1000  # kept at < 1 mm; the files round poses
+        assert np.all(drift_mm < limit_mm), (sid, [o.obj_id for o in objs], drift_mm)
     assert len(drifts) >= 9
 
 

@@ -23,6 +23,7 @@ import pybullet
 import trimesh
 from scipy import ndimage
 
+from ..tolerances import tol
 from ..transforms import invert, make_transform, pose_from_pybullet, pose_to_pybullet
 from .objects import ProxyObject
 
@@ -180,8 +181,8 @@ A real one is about 1e-4 m at most; 0.01 (used before) held objects in poses tha
 rest (a bottle tilted with its centre of mass outside its support)."""
 _SPINNING_FRICTION = 0.0
 _CHECK_EVERY = 60
-_REST_MOVE_M = 5e-4
-"""At rest: no bounding-box corner moves more than this in ``_CHECK_EVERY`` steps (0.25 s)."""
+"""Rest checks every 0.25 s (``tol.demo_rest_move_m`` of movement at most)."""
+_SETTLE_DAMPING = 0.9
 _LINEAR_DAMPING = 0.05
 _ANGULAR_DAMPING = 0.2
 _FREE_STEPS = 1200
@@ -189,8 +190,7 @@ _FREE_STEPS = 1200
 _DAMPED_STEPS = 480
 """Then up to 2 s with strong damping (velocities x 0.1 per second) for whatever still rolls."""
 _CHECK_STEPS = 240
-"""Then 1 s undamped: the pose must stay at rest on its own (moves less than _REST_DRIFT_M)."""
-_REST_DRIFT_M = 1e-3
+"""Then 1 s undamped: the pose must stay at rest on its own (``tol.demo_rest_drift_m``)."""
 _MAX_DROPS = 3
 """Drops (new random orientations) tried before a scene that will not come to rest is kept."""
 
@@ -234,7 +234,7 @@ def _add_body(
         -1,
         lateralFriction=0.7,
         rollingFriction=rolling_friction,
-        spinningFriction=min(rolling_friction, _SPINNING_FRICTION),
+        spinningFriction=_SPINNING_FRICTION,
         restitution=0.0,
         linearDamping=_LINEAR_DAMPING,
         angularDamping=_ANGULAR_DAMPING,
@@ -297,7 +297,11 @@ def _drop(
         # still rolling or rocking: damp the motion away (a can on its side stops where it is)
         for body in bodies:
             pybullet.changeDynamics(
-                body, -1, linearDamping=0.9, angularDamping=0.9, physicsClientId=client
+                body,
+                -1,
+                linearDamping=_SETTLE_DAMPING,
+                angularDamping=_SETTLE_DAMPING,
+                physicsClientId=client,
             )
         _run_until_rest(client, bodies, corners_com, _DAMPED_STEPS, min_steps=0)
         for body in bodies:
@@ -313,15 +317,15 @@ def _drop(
     for _ in range(_CHECK_STEPS):
         pybullet.stepSimulation(physicsClientId=client)
     moved = float(np.max(np.linalg.norm(_corners_w(client, bodies, corners_com) - before, axis=-1)))
-    return bodies, plane, moved < _REST_DRIFT_M
+    return bodies, plane, moved < tol.demo_rest_drift_m
 
 
 def _run_until_rest(
     client: int, bodies: list[int], corners_com: list[np.ndarray], max_steps: int, *, min_steps: int
 ) -> bool:
-    """Step until no bounding-box corner of any body moves more than ``_REST_MOVE_M`` between
-    two checks ``_CHECK_EVERY`` steps apart, twice in a row. Displacement over a window, not the
-    instantaneous velocity: the engine's contacts jitter by millimetres per second in place."""
+    """Step until no bounding-box corner of any body moves more than ``tol.demo_rest_move_m``
+    between two checks ``_CHECK_EVERY`` steps apart, twice in a row. Displacement over a window,
+    not the instantaneous velocity: the engine's contacts jitter by mm per second in place."""
     resting, prev = 0, _corners_w(client, bodies, corners_com)
     for step in range(1, max_steps + 1):
         pybullet.stepSimulation(physicsClientId=client)
@@ -329,7 +333,7 @@ def _run_until_rest(
             now = _corners_w(client, bodies, corners_com)
             moved = float(np.max(np.linalg.norm(now - prev, axis=-1)))
             prev = now
-            resting = resting + 1 if moved < _REST_MOVE_M and step >= min_steps else 0
+            resting = resting + 1 if moved < tol.demo_rest_move_m and step >= min_steps else 0
             if resting >= 2:
                 return True
     return False
@@ -370,8 +374,8 @@ def settle_drift_m(
     """How far (metres) each of ``objects`` moves when its scene is simulated for ``seconds``.
 
     The objects are placed at their poses on the table with ``rolling_friction`` (0: PyBullet's
-    default) and the largest displacement of its bounding-box corners
-    is returned per object, (N,). Settled scenes should barely move.
+    default); returns, per object, the largest displacement of its bounding-box corners, (N,).
+    Settled scenes should barely move.
     """
     client = pybullet.connect(pybullet.DIRECT)
     try:
