@@ -48,7 +48,7 @@ VHACD_INPUT_FACES = 3000
 otherwise; the decomposition of the decimated mesh is within a millimetre of the scan's)."""
 VHACD_PARAMS = {"resolution": 50000, "depth": 8, "maxNumVerticesPerCH": 64}
 """``pybullet.vhacd`` parameters (part of the cache key)."""
-_DECOMPOSITION_VERSION = "refit1"
+_DECOMPOSITION_VERSION = "refit2"
 """Bumped when the post-processing of V-HACD's hulls changes (part of the cache key)."""
 MOUNT_FORCE_N = 1000.0
 """Maximum force of the constraint that carries the free-floating gripper (N). The trial passes
@@ -165,7 +165,20 @@ def refit_hulls(
     A vertex inside no hull (rare) joins the hull it is closest to being inside. A hull with
     fewer than four (or only coplanar) vertices of its own keeps its V-HACD shape.
     """
-    hulls = [trimesh.convex.convex_hull(v) for v in hull_vertices]
+    hulls = []
+    for v in hull_vertices:
+        try:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                h = trimesh.convex.convex_hull(v)
+                solid = bool(h.volume > 0)
+        except Exception:  # qhull refuses degenerate point sets
+            solid = False
+        if solid:
+            hulls.append(h)
+        else:  # a flat or degenerate V-HACD hull is not a solid: dropped
+            log.debug("skipped a degenerate V-HACD hull of %d vertices", len(v))
+    if not hulls:
+        raise ValueError("convex decomposition: every V-HACD hull is degenerate")
     X = np.asarray(mesh_vertices_m, dtype=np.float64)
     violation = np.empty((len(X), len(hulls)))  # how far outside each hull (<= 0: inside)
     for k, h in enumerate(hulls):
@@ -184,7 +197,9 @@ def refit_hulls(
                 refit = trimesh.convex.convex_hull(own)
             except Exception:  # coplanar points: qhull refuses
                 refit = None
-        out.append(refit if refit is not None and refit.volume > 0 else h)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ok = refit is not None and bool(refit.volume > 0)
+        out.append(refit if ok else h)
     return out
 
 

@@ -468,3 +468,16 @@ def test_the_physical_object_is_the_mesh_not_an_inflated_hull(ycbv_dir):
         n, p0 = h.face_normals, h.triangles[:, 0]
         outside = np.minimum(outside, np.max(X @ n.T - np.einsum("ij,ij->i", n, p0), axis=1))
     assert outside.max() < 1e-6
+
+
+def test_refit_drops_degenerate_hulls_and_keeps_every_vertex():
+    from graspbench_core.physics_world import refit_hulls
+
+    cube = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float) * 0.01
+    flat = cube[cube[:, 2] == 0]
+    inflated = (cube - 0.005) * 1.2 + 0.005  # a V-HACD-like hull, 1 mm proud on every side
+    hulls = refit_hulls([flat, inflated], cube)
+    assert len(hulls) == 1
+    np.testing.assert_allclose(hulls[0].bounds, [[0, 0, 0], [0.01, 0.01, 0.01]], atol=1e-12)
+    with pytest.raises(ValueError, match="every V-HACD hull is degenerate"):
+        refit_hulls([flat], cube)
