@@ -431,12 +431,20 @@ def test_sigkill_during_compaction_loses_and_duplicates_nothing(tmp_path: Path) 
     store = ResultsStore.open(path, config_hash="kill-test")
     _write_all(store, reference)
     midway = 0  # kills that left some tasks compacted and some loose
-    for delay in (0.3, 0.5, 0.7, 0.9):
+    for _ in range(3):
+        before = set(store.segments_dir.glob("s_*"))
         proc = subprocess.Popen(
             [sys.executable, "-c", _COMPACTOR, str(path)], stdout=subprocess.PIPE, text=True
         )
         assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
-        time.sleep(delay)
+        # kill the moment the compactor has committed a new segment while tasks are still
+        # loose (a fixed delay missed that window on a fast machine)
+        end = time.monotonic() + 60
+        while proc.poll() is None and time.monotonic() < end:
+            new_segment = bool(set(store.segments_dir.glob("s_*")) - before)
+            if new_segment and any(store.tasks_dir.glob("t_*")):
+                break
+            time.sleep(0.0005)
         proc.send_signal(signal.SIGKILL)
         rc = proc.wait(timeout=60)
         proc.stdout.close()
