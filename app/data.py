@@ -25,6 +25,7 @@ import numpy as np
 import trimesh
 
 from graspbench_core.bop import BopDataset, Estimate, Instance, match_estimates
+from graspbench_core.bop.dataset import find_model_file
 from graspbench_core.bop.results import parse_results_name, read_results_lenient
 from graspbench_core.demo.reconstructions import METHODS
 from graspbench_core.grasps import GraspSet
@@ -357,12 +358,9 @@ class InspectorData:
         folder = self.recon_dirs.get(source)
         if folder is None:
             raise FileNotFoundError(f"reconstruction {source!r}: not in --recon")
-        for suffix in (".ply", ".obj"):
-            p = folder / f"obj_{obj_id:06d}{suffix}"
-            if p.is_file():
-                return load_object_mesh(
-                    p, expected_diameter_mm=self.dataset.info(obj_id).diameter_mm
-                )
+        p = find_model_file(folder, obj_id)
+        if p is not None:
+            return load_object_mesh(p, expected_diameter_mm=self.dataset.info(obj_id).diameter_mm)
         raise FileNotFoundError(f"{folder}: no reconstruction obj_{obj_id:06d}.ply or .obj")
 
     def display_mesh(self, source: str, obj_id: int) -> trimesh.Trimesh:

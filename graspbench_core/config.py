@@ -54,6 +54,7 @@ try:
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10 (pyproject: tomli there)
     import tomli as tomllib
 
+from .bop.dataset import find_model_file
 from .grippers import GRIPPER_NAMES
 from .meshes import MESH_SUFFIXES
 from .results_schema import CONDITIONS
@@ -293,11 +294,7 @@ class _Loader:
 
 
 def _find_mesh(folder: Path, obj_id: int) -> Path | None:
-    for suffix in MESH_SUFFIXES:
-        p = folder / f"obj_{obj_id:06d}{suffix}"
-        if p.is_file():
-            return p
-    return None
+    return find_model_file(folder, obj_id, suffixes=MESH_SUFFIXES)
 
 
 def _known_trial_settings() -> dict[str, object] | None:

@@ -386,8 +386,7 @@ def sample_antipodal_grasps(
         raise ValueError(
             f"{name}: mesh has no surface area (all {len(mesh.faces)} faces degenerate)"
         )
-    with np.errstate(divide="ignore", invalid="ignore"):  # volume of open / flat meshes
-        problems = check_mesh(mesh).problems()
+    problems = check_mesh(mesh).problems()  # quiet on open / flat meshes
 
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     rays = _Rays(mesh, tri[:, 0], face_n)

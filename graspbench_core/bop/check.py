@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..meshes import load_object_mesh
+from .dataset import find_model_file
 from .models_info import ModelInfo, read_models_info
 from .results import parse_results_name, read_results
 from .scene_camera import read_scene_camera
@@ -53,8 +54,7 @@ def _models(root: Path, problems: list[str], *, meshes: bool) -> dict[int, Model
         return {}
     if meshes:
         for obj_id, info in infos.items():
-            paths = [models / f"obj_{obj_id:06d}{s}" for s in (".ply", ".obj")]
-            path = next((p for p in paths if p.is_file()), None)
+            path = find_model_file(models, obj_id)
             if path is None:
                 problems.append(f"{models}: no model file obj_{obj_id:06d}.ply or .obj")
                 continue

@@ -27,9 +27,24 @@ from .models_info import ModelInfo, read_models_info
 from .scene_camera import CameraEntry, read_scene_camera
 from .scene_gt import GtEntry, read_scene_gt
 
-__all__ = ["BopDataset", "Instance"]
+__all__ = ["MODEL_SUFFIXES", "BopDataset", "Instance", "find_model_file"]
 
 log = logging.getLogger(__name__)
+
+
+MODEL_SUFFIXES = (".ply", ".obj")
+"""Object model file types of a BOP folder, in order of preference."""
+
+
+def find_model_file(
+    folder: Path, obj_id: int, *, suffixes: tuple[str, ...] = MODEL_SUFFIXES
+) -> Path | None:
+    """``folder/obj_<id:06d><suffix>`` for the first of ``suffixes`` that exists, else None."""
+    for suffix in suffixes:
+        p = folder / f"obj_{obj_id:06d}{suffix}"
+        if p.is_file():
+            return p
+    return None
 
 
 @dataclass(frozen=True)
@@ -94,14 +109,13 @@ class BopDataset:
 
     def model_path(self, obj_id: int) -> Path:
         """Path of object ``obj_id``'s model (``.ply`` preferred, then ``.obj``)."""
-        for suffix in (".ply", ".obj"):
-            p = self.models_path / f"obj_{obj_id:06d}{suffix}"
-            if p.is_file():
-                return p
+        found = find_model_file(self.models_path, obj_id)
+        if found is not None:
+            return found
         present = sorted(
             int(p.stem[4:])
             for p in self.models_path.glob("obj_*")
-            if p.suffix in (".ply", ".obj") and p.stem[4:].isdigit()
+            if p.suffix in MODEL_SUFFIXES and p.stem[4:].isdigit()
         )
         raise FileNotFoundError(
             f"{self.models_path}: no model file obj_{obj_id:06d}.ply or .obj; "
