@@ -13,7 +13,7 @@ Poses: the model is placed by its TCP pose ``T_w2g``; the URDF base link then si
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
@@ -82,6 +82,9 @@ class GripperModel:
     """TCP frame → base inertial frame."""
     mount: int = -1
     """Id of the constraint that holds the base (-1 before :meth:`attach_mount`)."""
+    _follower_args: tuple[list, list, list, list] | None = field(
+        default=None, init=False, repr=False
+    )
 
     # ---- poses ---------------------------------------------------------------------------
     def com_pose_for(self, T_w2g: NDArray[np.float64]) -> tuple[list[float], list[float]]:
@@ -154,16 +157,23 @@ class GripperModel:
         but makes squeezing jaws chatter 4x more: the measured speed is noise in contact.)"""
         if not len(self.follower_indices):
             return
+        if self._follower_args is None:  # built once: this runs before every physics step
+            n = len(self.follower_indices)
+            self._follower_args = (
+                self.follower_indices.tolist(),
+                list(zip(self.follower_mult.tolist(), self.follower_offset.tolist(), strict=True)),
+                [FOLLOWER_FORCE_FACTOR * self.spec.closing_force_n] * n,
+                [FOLLOWER_POSITION_GAIN] * n,
+            )
+        indices, mult_offset, forces, gains = self._follower_args
         q = pb.getJointState(self.body, self.driver_index, physicsClientId=self.client)[0]
-        targets = self.follower_mult * q + self.follower_offset
-        n = len(self.follower_indices)
         pb.setJointMotorControlArray(
             self.body,
-            self.follower_indices.tolist(),
+            indices,
             pb.POSITION_CONTROL,
-            targetPositions=targets.tolist(),
-            forces=[FOLLOWER_FORCE_FACTOR * self.spec.closing_force_n] * n,
-            positionGains=[FOLLOWER_POSITION_GAIN] * n,
+            targetPositions=[m * q + o for m, o in mult_offset],
+            forces=forces,
+            positionGains=gains,
             physicsClientId=self.client,
         )
 

@@ -73,7 +73,7 @@ from .grippers import GripperSpec
 from .meshes import mesh_content_hash, mesh_name
 from .physics_world import MOUNT_FORCE_N, PhysicsParams, PhysicsWorld
 from .tolerances import tol
-from .transforms import check_transform, invert, rotation_angle_deg
+from .transforms import check_transform, invert, matrix_to_quat_xyzw
 
 __all__ = [
     "OUTCOMES",
@@ -399,8 +399,19 @@ class _Run:
         self.record = record
         self.rec_every = max(1, round(1.0 / (settings.record_rate_hz * settings.time_step_s)))
         self.rec: list[tuple[float, str, NDArray, NDArray, NDArray]] = []
-        self.T_g2o_closed: NDArray[np.float64] | None = None
+        self.pose_g2o_closed: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+        """Object pose in the TCP frame at the end of closing (position, xyzw quaternion)."""
         self.n_fingers = 0
+        T_g2com = self.g.T_g2com
+        self._g2com = (
+            tuple(T_g2com[:3, 3].tolist()),
+            tuple(matrix_to_quat_xyzw(T_g2com[:3, :3]).tolist()),
+        )
+        self._com2o = (tuple((-world.com_o).tolist()), (0.0, 0.0, 0.0, 1.0))
+        every_s = settings.lost_check_every_steps * settings.time_step_s
+        self._rest_n = max(2, round(settings.hold_rest_s / every_s))
+        self._rest_limit_m = settings.rest_speed_m_s * self._rest_n * every_s
+        self._rest_limit_rad = settings.rest_turn_rate_rad_s * self._rest_n * every_s
 
     # ---- stepping ------------------------------------------------------------------------
     def _sample(self) -> None:
@@ -433,7 +444,8 @@ class _Run:
             self._sample()
 
     def check_blowup(self) -> None:
-        v, wv = self.w.object_speed()
+        lin, ang = pb.getBaseVelocity(self.w.object, physicsClientId=self.c)
+        v, wv = math.hypot(*lin), math.hypot(*ang)
         pos = pb.getBasePositionAndOrientation(self.w.object, physicsClientId=self.c)[0]
         if not (math.isfinite(v) and math.isfinite(wv) and all(map(math.isfinite, pos))):
             raise _TrialEnd("error", "physics blow-up: non-finite object state")
@@ -441,51 +453,80 @@ class _Run:
             raise _TrialEnd("error", f"physics blow-up: object speed {v:.3g} m/s")
 
     # ---- checks --------------------------------------------------------------------------
+    # The checks run every few steps, so they stay on PyBullet's own (double precision) pose
+    # helpers and plain floats: small numpy arrays cost more than a step without contact.
     def penetration_m(self) -> float:
         """Deepest gripper-object penetration now (0 when apart)."""
         pts = pb.getClosestPoints(self.g.body, self.w.object, 0.0, physicsClientId=self.c)
         return max([-p[8] for p in pts], default=0.0)
 
-    def rested(self, tracker: list[NDArray[np.float64]]) -> bool:
+    def _pose_g2o(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """Object frame in the TCP frame now: position and xyzw quaternion."""
+        c = self.c
+        pg, qg = pb.getBasePositionAndOrientation(self.g.body, physicsClientId=c)
+        po, qo = pb.getBasePositionAndOrientation(self.w.object, physicsClientId=c)
+        ip, iq = pb.invertTransform(pg, qg)
+        p, q = pb.multiplyTransforms(ip, iq, po, qo)  # gripper COM -> object COM
+        p, q = pb.multiplyTransforms(*self._g2com, p, q)
+        return pb.multiplyTransforms(p, q, *self._com2o)
+
+    def rested(self, tracker: list[tuple[float, ...]]) -> bool:
         """Call every ``lost_check_every_steps``: True once the object's mean position in the
         gripper frame over the last ``hold_rest_s`` differs from the mean over the
         ``hold_rest_s`` before by less than ``rest_speed_m_s * hold_rest_s`` (and its mean
         rotation by less than ``rest_turn_rate_rad_s * hold_rest_s``). Means, because
         squeezed jaws chatter: instantaneous speeds never settle, the average pose does."""
-        T = self.T_g2o()
-        tracker.append(np.concatenate([T[:3, 3], T[:3, :3].ravel()]))
-        every_s = self.s.lost_check_every_steps * self.s.time_step_s
-        n = max(2, round(self.s.hold_rest_s / every_s))
+        p, q = self._pose_g2o()
+        tracker.append(p + pb.getMatrixFromQuaternion(q))
+        n = self._rest_n
         if len(tracker) < 2 * n:
             return False
         del tracker[: -2 * n]
-        a = np.mean(tracker[:n], axis=0)
-        b = np.mean(tracker[n:], axis=0)
-        limit_m = self.s.rest_speed_m_s * n * every_s
-        limit_rad = self.s.rest_turn_rate_rad_s * n * every_s
-        moved = float(np.linalg.norm(b[:3] - a[:3]))
+        a = [sum(col) for col in zip(*tracker[:n], strict=True)]
+        b = [sum(col) for col in zip(*tracker[n:], strict=True)]
+        moved = math.dist(a[:3], b[:3]) / n
         # Frobenius distance of the mean rotation matrices: ~sqrt(2) x the angle for small ones
-        turned = float(np.linalg.norm(b[3:] - a[3:])) / math.sqrt(2.0)
-        return moved < limit_m and turned < limit_rad
+        turned = math.dist(a[3:], b[3:]) / n / math.sqrt(2.0)
+        return moved < self._rest_limit_m and turned < self._rest_limit_rad
 
     def touching(self) -> frozenset[int]:
         """The finger groups touching the object (within ``contact_distance_m``)."""
         return self.g.fingers_in_contact(self.w.object, distance_m=self.s.contact_distance_m)
 
+    def touched_by(self, n: int) -> bool:
+        """At least ``n`` finger groups touch the object (within ``contact_distance_m``).
+
+        The solver's contact points of the last step answer first (free: no geometry query);
+        when they show fewer than ``n`` fingers, the exact closest-point query decides (and
+        sets ``n_fingers``)."""
+        l2f = self.g.link_to_finger
+        d = self.s.contact_distance_m
+        pts = pb.getContactPoints(self.g.body, self.w.object, physicsClientId=self.c)
+        if len({l2f[p[3]] for p in pts if p[8] <= d and p[3] in l2f}) >= n:
+            return True
+        self.n_fingers = len(self.touching())
+        return self.n_fingers >= n
+
     def T_g2o(self) -> NDArray[np.float64]:
         return invert(self.g.tcp_pose()) @ self.w.object_pose()
 
     def drift(self) -> tuple[float, float]:
-        assert self.T_g2o_closed is not None
-        D = invert(self.T_g2o_closed) @ self.T_g2o()
-        return float(np.linalg.norm(self.T_g2o()[:3, 3] - self.T_g2o_closed[:3, 3])), float(
-            rotation_angle_deg(D[:3, :3])
-        )
+        """Translation (m) and rotation (deg) of the object in the gripper since closing."""
+        assert self.pose_g2o_closed is not None
+        p0, q0 = self.pose_g2o_closed
+        p, q = self._pose_g2o()
+        ip, iq = pb.invertTransform(p0, q0)
+        _, dq = pb.multiplyTransforms(ip, iq, p, q)
+        angle_rad = 2.0 * math.atan2(math.hypot(dq[0], dq[1], dq[2]), abs(dq[3]))
+        return math.dist(p, p0), math.degrees(angle_rad)
 
-    def lost(self) -> str:
-        """Why the object is lost ('' while held)."""
-        n = len(self.touching())
-        self.n_fingers = n
+    def lost(self, *, exact: bool = True) -> str:
+        """Why the object is lost ('' while held). ``exact=False`` (the periodic checks) may
+        count the fingers from the solver's contacts (:meth:`touched_by`)."""
+        if exact:
+            self.n_fingers = n = len(self.touching())
+        else:
+            n = 2 if self.touched_by(2) else self.n_fingers
         d, r = self.drift()
         if n < 2:
             return f"object lost: {n} finger(s) touching after the lift"
@@ -549,17 +590,17 @@ class _Run:
         half = max(1, s.steps(s.stall_window_s) // 2)
         q_hist = [g.driver_q()]
         stall_dq = s.stall_speed_fraction * spec.closing_speed * half * s.time_step_s
-        tracker: list[NDArray[np.float64]] = []
+        tracker: list[tuple[float, ...]] = []
         every = s.lost_check_every_steps
         closed_at_rest = False
         for i in range(1, s.steps(s.close_time_s) + 1):
             self.step()
             q_hist.append(g.driver_q())
             if self.fast and i % every == 0 and len(q_hist) > 2 * half:
-                moved = abs(np.mean(q_hist[-half:]) - np.mean(q_hist[-2 * half : -half]))
+                moved = abs(sum(q_hist[-half:]) - sum(q_hist[-2 * half : -half])) / half
                 rested = self.rested(tracker)
                 if moved < stall_dq and (
-                    rested or not self.touching()  # or squeezed out, gone
+                    rested or not self.touched_by(1)  # or squeezed out, gone
                 ):
                     closed_at_rest = rested
                     break
@@ -575,7 +616,7 @@ class _Run:
             raise _TrialEnd(
                 "no_contact", f"{self.n_fingers} finger(s) touch the object after closing"
             )
-        self.T_g2o_closed = self.T_g2o()
+        self.pose_g2o_closed = self._pose_g2o()
         # lift
         self.set_phase("lift")
         pb.setGravity(0, 0, s.gravity_m_s2, physicsClientId=self.c)
@@ -613,12 +654,12 @@ class _Run:
 
     def _maybe_lost(self, i: int) -> None:
         if self.fast and i % self.s.lost_check_every_steps == 0:
-            why = self.lost()
+            why = self.lost(exact=False)
             if why:
                 raise _TrialEnd("slipped", why)
 
     def _settle(self, seconds: float, *, watch_lost: bool = False) -> None:
-        tracker: list[NDArray[np.float64]] = []
+        tracker: list[tuple[float, ...]] = []
         every = self.s.lost_check_every_steps
         for i in range(1, self.s.steps(seconds) + 1):
             self.step()
@@ -734,8 +775,9 @@ def run_trial(
             outcome, reason = stop.outcome, stop.reason
         except pb.error as exc:  # pragma: no cover - engine failure
             outcome, reason = "error", f"pybullet error: {exc}"
-        if run.T_g2o_closed is not None and outcome != "error":
+        if run.pose_g2o_closed is not None and outcome != "error":
             disp, rot = run.drift()
+            run.n_fingers = len(run.touching())  # exact (the periodic checks may not count)
         else:
             disp, rot = float("nan"), float("nan")
         if run.record:
