@@ -5,22 +5,34 @@ the nine real grippers (``../shared/data/grippers/burg_toolkit``), ``--n`` antip
 sampled (seed 0) and every grasp is run with the fast protocol (world built once per
 (object, gripper), restoreState resets, kinematic collision check, early stops) and with the
 reference protocol (fresh world per trial, every phase at its full fixed duration, as in the
-paper's code), in one process (one core).
+paper's code). Both protocols of one (object, gripper) pair run in the same worker process, one
+after the other; ``--jobs`` spreads the pairs over processes (one core each).
 
 Prints trials per second per core for both, their ratio and the outcome agreement, per gripper
 and overall, plus the raw ``stepSimulation`` cost (time inside the physics steps) so the overhead
 over pure physics is visible. Targets: ratio >= 5x, agreement >= 97%.
 
-    .venv/bin/python benchmarks/trial_throughput.py            # 3 objects x 9 grippers x 100
-    .venv/bin/python benchmarks/trial_throughput.py --n 12     # a quicker look
+``--perturb-m D`` also runs the reference a second time with every grasp shifted by ``D`` metres
+along its closing axis (default 1 micrometre when given without a value) and prints how often the
+reference agrees with itself: the noise floor of the physics. A grasp whose reference outcome
+flips under a micrometre is on a knife edge; no protocol whose trajectory differs from the
+reference's at all can be expected to match it there. The fast protocol's agreement on the
+remaining (reproducible) grasps is printed too.
+
+    .venv/bin/python benchmarks/trial_throughput.py --jobs 2           # 3 objects x 9 x 100
+    .venv/bin/python benchmarks/trial_throughput.py --jobs 2 --perturb-m   # + noise floor
+    .venv/bin/python benchmarks/trial_throughput.py --n 12             # a quicker look
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,6 +46,44 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 TARGET_RATIO = 5.0
 TARGET_AGREEMENT = 0.97
+DEFAULT_PERTURB_M = 1e-6
+
+
+def _mesh_path(oid: int) -> Path:
+    return DATA / "ycbv" / "models" / f"obj_{oid:06d}.ply"
+
+
+def run_pair(oid: int, name: str, n: int, grippers_dir: Path, perturb_m: float) -> dict[str, Any]:
+    """Both protocols (and the perturbed reference, if asked) on one (object, gripper) pair."""
+    mesh = load_object_mesh(_mesh_path(oid))
+    spec = get_gripper(name, grippers_dir=grippers_dir)
+    try:
+        grasps = sample_antipodal_grasps(mesh, spec, n_candidates=n, seed=0, mesh_units="m")
+    except ValueError as exc:  # e.g. the WSG 32's 32 mm jaws on the cracker box
+        return {"obj": oid, "gripper": name, "skipped": str(exc)}
+    runs: list[tuple[str, TrialSettings, float]] = [
+        ("fast", TrialSettings(), 0.0),
+        ("reference", reference_settings(), 0.0),
+    ]
+    if perturb_m > 0:
+        runs.append(("perturbed", reference_settings(), perturb_m))
+    out: dict[str, Any] = {"obj": oid, "gripper": name, "n": len(grasps)}
+    for label, settings, shift_m in runs:
+        poses = grasps.T_o2g.copy()
+        poses[:, :3, 3] += shift_m * poses[:, :3, 0]  # along the closing axis x_g
+        t0 = time.perf_counter()
+        res = [
+            run_trial(spec, mesh, np.eye(4), poses[i], grasps.width_m[i], settings=settings)
+            for i in range(len(grasps))
+        ]
+        out[label] = {
+            "wall": time.perf_counter() - t0,
+            "step": sum(r.step_time_s for r in res),
+            "steps": sum(r.n_steps for r in res),
+            "outcomes": [r.outcome for r in res],
+            "reasons": [r.reason for r in res],
+        }
+    return out
 
 
 def main() -> None:
@@ -43,72 +93,90 @@ def main() -> None:
     ap.add_argument("--grippers", nargs="+", default=list(GRIPPER_NAMES))
     ap.add_argument("--n", type=int, default=100, help="grasps per (object, gripper)")
     ap.add_argument("--grippers-dir", type=Path, default=DATA / "grippers" / "burg_toolkit")
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes (one core each)")
+    ap.add_argument(
+        "--perturb-m",
+        type=float,
+        nargs="?",
+        const=DEFAULT_PERTURB_M,
+        default=0.0,
+        help="also run the reference with every grasp shifted this far (metres; default "
+        f"{DEFAULT_PERTURB_M:g} when given without a value): the physics' noise floor",
+    )
     args = ap.parse_args()
 
-    fast_s, ref_s = TrialSettings(), reference_settings()
-    rows = []
-    totals = collections.defaultdict(float)
-    per_gripper = collections.defaultdict(lambda: collections.defaultdict(float))
-    disagreements = []
-    for oid in args.objects:
-        mesh = load_object_mesh(DATA / "ycbv" / "models" / f"obj_{oid:06d}.ply")
+    for oid in args.objects:  # the decompositions are cached once, not part of a trial
         t = time.perf_counter()
-        convex_decomposition(mesh, name=f"obj_{oid:06d}")  # cached once, not part of a trial
+        convex_decomposition(load_object_mesh(_mesh_path(oid)), name=f"obj_{oid:06d}")
         print(f"obj {oid}: convex decomposition ready in {time.perf_counter() - t:.2f} s")
-        for name in args.grippers:
-            spec = get_gripper(name, grippers_dir=args.grippers_dir)
-            try:
-                grasps = sample_antipodal_grasps(
-                    mesh, spec, n_candidates=args.n, seed=0, mesh_units="m"
-                )
-            except ValueError as exc:  # e.g. the WSG 32's 32 mm jaws on the cracker box
-                print(f"obj {oid:2d} {name:15s} skipped: {exc}", flush=True)
+    pairs = [(oid, name) for oid in args.objects for name in args.grippers]
+    print(f"{len(pairs)} (object, gripper) pairs on {args.jobs} process(es)", flush=True)
+
+    results: list[dict[str, Any]] = []
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
+        futures = [
+            pool.submit(run_pair, oid, name, args.n, args.grippers_dir, args.perturb_m)
+            for oid, name in pairs
+        ]
+        for fut in futures:
+            r = fut.result()
+            results.append(r)
+            if "skipped" in r:
+                print(f"obj {r['obj']:2d} {r['gripper']:15s} skipped: {r['skipped']}", flush=True)
                 continue
-            res = {}
-            for settings in (fast_s, ref_s):
-                t0 = time.perf_counter()
-                out = [
-                    run_trial(
-                        spec, mesh, np.eye(4), grasps.T_o2g[i], grasps.width_m[i], settings=settings
-                    )
-                    for i in range(len(grasps))
-                ]
-                wall = time.perf_counter() - t0
-                res[settings.protocol] = (out, wall)
-            (fo, fw), (ro, rw) = res["fast"], res["reference"]
-            agree = sum(a.outcome == b.outcome for a, b in zip(fo, ro, strict=True))
-            n = len(fo)
-            rec = {
-                "obj": oid,
-                "gripper": name,
-                "n": n,
-                "fast_wall": fw,
-                "ref_wall": rw,
-                "fast_step": sum(r.step_time_s for r in fo),
-                "ref_step": sum(r.step_time_s for r in ro),
-                "fast_steps": sum(r.n_steps for r in fo),
-                "ref_steps": sum(r.n_steps for r in ro),
-                "agree": agree,
-            }
-            rows.append(rec)
-            for k, v in rec.items():
-                if k not in ("obj", "gripper"):
-                    totals[k] += v
-                    per_gripper[name][k] += v
-            for i, (a, b) in enumerate(zip(fo, ro, strict=True)):
-                if a.outcome != b.outcome:
-                    disagreements.append((oid, name, i, a.outcome, b.outcome, a.reason, b.reason))
-            fc = collections.Counter(r.outcome for r in fo)
-            print(
-                f"obj {oid:2d} {name:15s} n={n:3d}  fast {n / fw:7.2f}/s  ref {n / rw:6.2f}/s  "
-                f"ratio {rw / fw:5.2f}x  agreement {agree / n:6.1%}  fast outcomes {dict(fc)}",
-                flush=True,
+            f, ref, n = r["fast"], r["reference"], r["n"]
+            agree = sum(a == b for a, b in zip(f["outcomes"], ref["outcomes"], strict=True))
+            fc = collections.Counter(f["outcomes"])
+            line = (
+                f"obj {r['obj']:2d} {r['gripper']:15s} n={n:3d}  fast {n / f['wall']:7.2f}/s  "
+                f"ref {n / ref['wall']:6.2f}/s  ratio {ref['wall'] / f['wall']:5.2f}x  "
+                f"agreement {agree / n:6.1%}"
             )
+            if "perturbed" in r:
+                same = sum(
+                    a == b for a, b in zip(ref["outcomes"], r["perturbed"]["outcomes"], strict=True)
+                )
+                line += f"  ref vs perturbed ref {same / n:6.1%}"
+            print(f"{line}  fast outcomes {dict(fc)}", flush=True)
+    report(results, args.perturb_m)
+
+
+def report(results: list[dict[str, Any]], perturb_m: float) -> None:
+    """Totals per gripper and overall, the raw physics cost and the disagreements."""
+    done = [r for r in results if "skipped" not in r]
+    per_gripper: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
+    totals: collections.Counter = collections.Counter()
+    pairs: collections.Counter = collections.Counter()
+    disagreements = []
+    for r in done:
+        f, ref = r["fast"], r["reference"]
+        rec = collections.Counter(
+            n=r["n"],
+            fast_wall=f["wall"],
+            ref_wall=ref["wall"],
+            fast_step=f["step"],
+            ref_step=ref["step"],
+            fast_steps=f["steps"],
+            ref_steps=ref["steps"],
+        )
+        for i, (a, b) in enumerate(zip(f["outcomes"], ref["outcomes"], strict=True)):
+            stable = "perturbed" not in r or r["perturbed"]["outcomes"][i] == b
+            rec["agree"] += a == b
+            rec["stable"] += stable
+            rec["stable_agree"] += stable and a == b
+            if a != b:
+                pairs[(a, b)] += 1
+                disagreements.append(
+                    (r["obj"], r["gripper"], i, a, b, f["reasons"][i], ref["reasons"][i])
+                )
+        totals.update(rec)
+        per_gripper[r["gripper"]].update(rec)
 
     print("\nper gripper (all objects):")
     for name, g in per_gripper.items():
         print(
-            f"  {name:15s} n={int(g['n']):4d}  fast {g['n'] / g['fast_wall']:7.2f} trials/s  "
+            f"  {name:15s} n={g['n']:4d}  fast {g['n'] / g['fast_wall']:7.2f} trials/s  "
             f"ref {g['n'] / g['ref_wall']:6.2f} trials/s  "
             f"ratio {g['ref_wall'] / g['fast_wall']:5.2f}x  "
             f"agreement {g['agree'] / g['n']:6.1%}"
@@ -116,22 +184,31 @@ def main() -> None:
     n = totals["n"]
     ratio = totals["ref_wall"] / totals["fast_wall"]
     agreement = totals["agree"] / n
-    print(f"\nall: {int(n)} grasps (one process = one core)")
+    print(f"\nall: {n} grasps (one process = one core; walls summed over processes)")
     print(f"  fast      {n / totals['fast_wall']:8.2f} trials/s per core")
     print(f"  reference {n / totals['ref_wall']:8.2f} trials/s per core")
     print(f"  ratio     {ratio:8.2f}x   (target >= {TARGET_RATIO:.0f}x)")
     print(f"  agreement {agreement:8.1%}   (target >= {TARGET_AGREEMENT:.0%})")
-    for proto, wall, step, steps in (
-        ("fast", totals["fast_wall"], totals["fast_step"], totals["fast_steps"]),
-        ("reference", totals["ref_wall"], totals["ref_step"], totals["ref_steps"]),
-    ):
+    if perturb_m > 0:
+        stable = totals["stable"]
+        stable_agreement = totals["stable_agree"] / max(stable, 1)
+        print(
+            f"  noise floor: the reference agrees with itself (grasps shifted "
+            f"{perturb_m * 1e6:g} um) on {stable / n:6.1%} of the grasps; on those "
+            f"{stable} reproducible grasps the fast protocol agrees {stable_agreement:6.1%}"
+        )
+    for proto, key in (("fast", "fast"), ("reference", "ref")):
+        wall, step, steps = totals[f"{key}_wall"], totals[f"{key}_step"], totals[f"{key}_steps"]
         print(
             f"  raw stepSimulation, {proto:9s}: {steps / n:6.0f} steps/trial, "
             f"{1e6 * step / max(steps, 1):6.1f} us/step, {step / n * 1000:7.1f} ms/trial of "
             f"{wall / n * 1000:7.1f} ms/trial wall ({wall / max(step, 1e-12):4.2f}x pure physics)"
         )
     if disagreements:
-        print(f"\n{len(disagreements)} disagreements (obj, gripper, grasp, fast, reference):")
+        print(f"\n{len(disagreements)} disagreements, by (fast, reference) outcome:")
+        for (a, b), k in pairs.most_common():
+            print(f"  {k:4d}  fast {a:10s} reference {b}")
+        print("first 30 (obj, gripper, grasp, fast, reference):")
         for d in disagreements[:30]:
             print(f"  obj {d[0]} {d[1]} #{d[2]}: {d[3]} ({d[5]}) vs {d[4]} ({d[6]})")
     print(
