@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from graspbench_core.trial import TrialSettings
+
 from .data import WHAT_IF, InspectorData
 from .gripper_view import GripperDisplay
 from .live import LiveRows, evaluate_candidates
@@ -38,9 +40,6 @@ from .trial_pool import TrialPool
 __all__ = ["ClientSession", "SessionOptions"]
 
 log = logging.getLogger(__name__)
-
-EXPECTED_TRIAL_S = 3.5
-"""Simulated length of a full-length trial (PROTOCOL.md phases), for the streaming progress bar."""
 
 
 @dataclass(frozen=True)
@@ -496,7 +495,8 @@ class ClientSession:
         total = 0.0  # progress bar: only while the trial still runs (frames being streamed)
         job = self.trial.job if self.trial is not None else None
         if job is not None and not job.done.is_set():
-            total = EXPECTED_TRIAL_S
+            # the longest this trial can simulate (a fast one ends sooner and fills the bar then)
+            total = (job.request.settings or TrialSettings()).max_sim_time_s
         self.trial_panel.show_frame(frame.phase, frame.t_s, index, n, total)
 
     def seek(self, index: int) -> None:

@@ -175,11 +175,12 @@ def report(results: list[dict[str, Any]], perturb_m: float) -> None:
 
     print("\nper gripper (all objects):")
     for name, g in per_gripper.items():
+        floor = f"  ref vs perturbed ref {g['stable'] / g['n']:6.1%}" if perturb_m > 0 else ""
         print(
             f"  {name:15s} n={g['n']:4d}  fast {g['n'] / g['fast_wall']:7.2f} trials/s  "
             f"ref {g['n'] / g['ref_wall']:6.2f} trials/s  "
             f"ratio {g['ref_wall'] / g['fast_wall']:5.2f}x  "
-            f"agreement {g['agree'] / g['n']:6.1%}"
+            f"agreement {g['agree'] / g['n']:6.1%}{floor}"
         )
     n = totals["n"]
     ratio = totals["ref_wall"] / totals["fast_wall"]

@@ -225,6 +225,19 @@ class TrialSettings:
     def steps(self, seconds: float) -> int:
         return round(seconds / self.time_step_s)
 
+    @property
+    def max_sim_time_s(self) -> float:
+        """The longest a trial can simulate: every phase at its full length (the reference's
+        length; a fast trial is shorter)."""
+        return (
+            self.settle_before_close_s
+            + self.close_time_s
+            + self.settle_after_close_s
+            + self.gravity_settle_s
+            + self.lift_height_m / self.lift_speed_m_s
+            + self.hold_time_s
+        )
+
 
 @dataclass(frozen=True)
 class TrialRecording:

@@ -82,6 +82,8 @@ def test_reference_protocol_agrees_on_centred_grasp(grippers_dir):
     )
     assert ref.n_steps == full and ref.phase == "hold"
     assert fast.n_steps < full / 3
+    # the inspector's progress bar runs to the longest a trial can simulate: the reference's
+    assert ref.sim_time_s == pytest.approx(s.max_sim_time_s, abs=s.time_step_s)
 
 
 def test_grasp_beside_the_object_is_no_contact(grippers_dir):
