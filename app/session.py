@@ -18,8 +18,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from graspbench_core.trial import TrialSettings
-
 from .data import WHAT_IF, InspectorData
 from .gripper_view import GripperDisplay
 from .live import LiveRows, evaluate_candidates
@@ -32,7 +30,7 @@ from .panels import (
     TrialPanel,
     WhatIfPanel,
 )
-from .replay import ReplayFrame, ReplayPlayer, TrialJob, TrialRequest
+from .replay import ReplayFrame, ReplayPlayer, TrialJob, TrialRequest, trial_api
 from .scene import SceneView, look_from, outcome_rgb
 from .state import GraspOutcomes, Resolved, Selection, filter_grasps, resolve
 from .trial_pool import TrialPool
@@ -496,7 +494,7 @@ class ClientSession:
         job = self.trial.job if self.trial is not None else None
         if job is not None and not job.done.is_set():
             # the longest this trial can simulate (a fast one ends sooner and fills the bar then)
-            total = (job.request.settings or TrialSettings()).max_sim_time_s
+            total = (job.request.settings or trial_api().TrialSettings()).max_sim_time_s
         self.trial_panel.show_frame(frame.phase, frame.t_s, index, n, total)
 
     def seek(self, index: int) -> None:

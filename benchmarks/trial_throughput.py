@@ -1,6 +1,6 @@
 """Throughput of the fast trial against the full-length reference protocol, on the same grasps.
 
-For each real object (YCB-V obj 2 cracker box, 6 mustard bottle, 14 mug by default) and each of
+For each real object (YCB-V obj 2 cracker box, 6 tuna fish can, 14 mug by default) and each of
 the nine real grippers (``../shared/data/grippers/burg_toolkit``), ``--n`` antipodal grasps are
 sampled (seed 0) and every grasp is run with the fast protocol (world built once per
 (object, gripper), restoreState resets, kinematic collision check, early stops) and with the

@@ -82,9 +82,11 @@ class GripperModel:
     """TCP frame → base inertial frame."""
     mount: int = -1
     """Id of the constraint that holds the base (-1 before :meth:`attach_mount`)."""
-    _follower_args: tuple[list, list, list, list] | None = field(
-        default=None, init=False, repr=False
+    _follower_args: tuple[list[int], list[tuple[float, float]], list[float], list[float]] | None = (
+        field(default=None, init=False, repr=False)
     )
+    """Follower indices, (mult, offset) pairs, forces and gains for :meth:`slave_followers`,
+    built on its first call (``follower_*`` are fixed once the model is loaded)."""
 
     # ---- poses ---------------------------------------------------------------------------
     def com_pose_for(self, T_w2g: NDArray[np.float64]) -> tuple[list[float], list[float]]:

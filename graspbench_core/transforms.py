@@ -20,8 +20,10 @@ __all__ = [
     "chain_w2g",
     "check_rotation",
     "check_transform",
+    "compose_pq",
     "euler_xyz_deg_to_matrix",
     "invert",
+    "invert_pq",
     "make_transform",
     "matrix_to_quat_wxyz",
     "matrix_to_quat_xyzw",
@@ -227,3 +229,50 @@ def pose_from_pybullet(position: ArrayLike, orientation_xyzw: ArrayLike) -> Mat4
     q = np.asarray(orientation_xyzw, dtype=np.float64)
     q = q / np.linalg.norm(q)
     return make_transform(quat_xyzw_to_matrix(q), position)
+
+
+# ---------------------------------------------------------------------------------------------
+# Poses as (position, xyzw quaternion) tuples of plain floats, for per-step loops: a few
+# microseconds where 4x4 numpy matrices cost tens. Double precision throughout (PyBullet's own
+# multiplyTransforms / invertTransform round to single precision).
+# ---------------------------------------------------------------------------------------------
+
+PosQuat = tuple[tuple[float, float, float], tuple[float, float, float, float]]
+"""A rigid transform as ``(position, xyzw quaternion)``, PyBullet's order."""
+
+
+def _rotate(q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, float, float]:
+    x, y, z, w = q
+    vx, vy, vz = v
+    # v + 2 w (u x v) + 2 u x (u x v), u = (x, y, z)
+    cx, cy, cz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
+    return (
+        vx + 2.0 * (w * cx + y * cz - z * cy),
+        vy + 2.0 * (w * cy + z * cx - x * cz),
+        vz + 2.0 * (w * cz + x * cy - y * cx),
+    )
+
+
+def compose_pq(a: PosQuat, b: PosQuat) -> PosQuat:
+    """``a @ b`` for ``(position, xyzw quaternion)`` poses (unit quaternions)."""
+    (p1, q1), (p2, q2) = a, b
+    x1, y1, z1, w1 = q1
+    x2, y2, z2, w2 = q2
+    r = _rotate(q1, p2)
+    return (
+        (p1[0] + r[0], p1[1] + r[1], p1[2] + r[2]),
+        (
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        ),
+    )
+
+
+def invert_pq(a: PosQuat) -> PosQuat:
+    """Inverse of a ``(position, xyzw quaternion)`` pose (unit quaternion)."""
+    p, (x, y, z, w) = a
+    qi = (-x, -y, -z, w)
+    r = _rotate(qi, p)
+    return (-r[0], -r[1], -r[2]), qi

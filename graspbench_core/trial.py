@@ -73,7 +73,7 @@ from .grippers import GripperSpec
 from .meshes import mesh_content_hash, mesh_name
 from .physics_world import MOUNT_FORCE_N, PhysicsParams, PhysicsWorld
 from .tolerances import tol
-from .transforms import check_transform, invert, matrix_to_quat_xyzw
+from .transforms import PosQuat, check_transform, compose_pq, invert_pq, pose_to_pybullet
 
 __all__ = [
     "OUTCOMES",
@@ -412,15 +412,12 @@ class _Run:
         self.record = record
         self.rec_every = max(1, round(1.0 / (settings.record_rate_hz * settings.time_step_s)))
         self.rec: list[tuple[float, str, NDArray, NDArray, NDArray]] = []
-        self.pose_g2o_closed: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+        self.pose_g2o_closed: PosQuat | None = None
         """Object pose in the TCP frame at the end of closing (position, xyzw quaternion)."""
         self.n_fingers = 0
-        T_g2com = self.g.T_g2com
-        self._g2com = (
-            tuple(T_g2com[:3, 3].tolist()),
-            tuple(matrix_to_quat_xyzw(T_g2com[:3, :3]).tolist()),
-        )
-        self._com2o = (tuple((-world.com_o).tolist()), (0.0, 0.0, 0.0, 1.0))
+        p_g2com, q_g2com = pose_to_pybullet(self.g.T_g2com)
+        self._g2com: PosQuat = (tuple(p_g2com), tuple(q_g2com))
+        self._com2o: PosQuat = (tuple((-world.com_o).tolist()), (0.0, 0.0, 0.0, 1.0))
         every_s = settings.lost_check_every_steps * settings.time_step_s
         self._rest_n = max(2, round(settings.hold_rest_s / every_s))
         self._rest_limit_m = settings.rest_speed_m_s * self._rest_n * every_s
@@ -466,22 +463,20 @@ class _Run:
             raise _TrialEnd("error", f"physics blow-up: object speed {v:.3g} m/s")
 
     # ---- checks --------------------------------------------------------------------------
-    # The checks run every few steps, so they stay on PyBullet's own (double precision) pose
-    # helpers and plain floats: small numpy arrays cost more than a step without contact.
+    # The checks run every few steps, so they work on (position, quaternion) tuples of plain
+    # floats (transforms.compose_pq): small numpy arrays cost more than a step without contact.
     def penetration_m(self) -> float:
         """Deepest gripper-object penetration now (0 when apart)."""
         pts = pb.getClosestPoints(self.g.body, self.w.object, 0.0, physicsClientId=self.c)
         return max([-p[8] for p in pts], default=0.0)
 
-    def _pose_g2o(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """Object frame in the TCP frame now: position and xyzw quaternion."""
+    def _pose_g2o(self) -> PosQuat:
+        """Object frame in the TCP frame now: ``T_g2o`` as (position, xyzw quaternion)."""
         c = self.c
-        pg, qg = pb.getBasePositionAndOrientation(self.g.body, physicsClientId=c)
-        po, qo = pb.getBasePositionAndOrientation(self.w.object, physicsClientId=c)
-        ip, iq = pb.invertTransform(pg, qg)
-        p, q = pb.multiplyTransforms(ip, iq, po, qo)  # gripper COM -> object COM
-        p, q = pb.multiplyTransforms(*self._g2com, p, q)
-        return pb.multiplyTransforms(p, q, *self._com2o)
+        w2gcom = pb.getBasePositionAndOrientation(self.g.body, physicsClientId=c)
+        w2ocom = pb.getBasePositionAndOrientation(self.w.object, physicsClientId=c)
+        gcom2ocom = compose_pq(invert_pq(w2gcom), w2ocom)
+        return compose_pq(compose_pq(self._g2com, gcom2ocom), self._com2o)
 
     def rested(self, tracker: list[tuple[float, ...]]) -> bool:
         """Call every ``lost_check_every_steps``: True once the object's mean position in the
@@ -490,7 +485,7 @@ class _Run:
         rotation by less than ``rest_turn_rate_rad_s * hold_rest_s``). Means, because
         squeezed jaws chatter: instantaneous speeds never settle, the average pose does."""
         p, q = self._pose_g2o()
-        tracker.append(p + pb.getMatrixFromQuaternion(q))
+        tracker.append(p + pb.getMatrixFromQuaternion(q))  # row-major rotation, double
         n = self._rest_n
         if len(tracker) < 2 * n:
             return False
@@ -506,40 +501,19 @@ class _Run:
         """The finger groups touching the object (within ``contact_distance_m``)."""
         return self.g.fingers_in_contact(self.w.object, distance_m=self.s.contact_distance_m)
 
-    def touched_by(self, n: int) -> bool:
-        """At least ``n`` finger groups touch the object (within ``contact_distance_m``).
-
-        The solver's contact points of the last step answer first (free: no geometry query);
-        when they show fewer than ``n`` fingers, the exact closest-point query decides (and
-        sets ``n_fingers``)."""
-        l2f = self.g.link_to_finger
-        d = self.s.contact_distance_m
-        pts = pb.getContactPoints(self.g.body, self.w.object, physicsClientId=self.c)
-        if len({l2f[p[3]] for p in pts if p[8] <= d and p[3] in l2f}) >= n:
-            return True
-        self.n_fingers = len(self.touching())
-        return self.n_fingers >= n
-
-    def T_g2o(self) -> NDArray[np.float64]:
-        return invert(self.g.tcp_pose()) @ self.w.object_pose()
-
     def drift(self) -> tuple[float, float]:
         """Translation (m) and rotation (deg) of the object in the gripper since closing."""
         assert self.pose_g2o_closed is not None
         p0, q0 = self.pose_g2o_closed
         p, q = self._pose_g2o()
-        ip, iq = pb.invertTransform(p0, q0)
-        _, dq = pb.multiplyTransforms(ip, iq, p, q)
-        angle_rad = 2.0 * math.atan2(math.hypot(dq[0], dq[1], dq[2]), abs(dq[3]))
+        _, (x, y, z, w) = compose_pq(invert_pq((p0, q0)), (p, q))
+        angle_rad = 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
         return math.dist(p, p0), math.degrees(angle_rad)
 
-    def lost(self, *, exact: bool = True) -> str:
-        """Why the object is lost ('' while held). ``exact=False`` (the periodic checks) may
-        count the fingers from the solver's contacts (:meth:`touched_by`)."""
-        if exact:
-            self.n_fingers = n = len(self.touching())
-        else:
-            n = 2 if self.touched_by(2) else self.n_fingers
+    def lost(self) -> str:
+        """Why the object is lost ('' while held)."""
+        n = len(self.touching())
+        self.n_fingers = n
         d, r = self.drift()
         if n < 2:
             return f"object lost: {n} finger(s) touching after the lift"
@@ -613,7 +587,7 @@ class _Run:
                 moved = abs(sum(q_hist[-half:]) - sum(q_hist[-2 * half : -half])) / half
                 rested = self.rested(tracker)
                 if moved < stall_dq and (
-                    rested or not self.touched_by(1)  # or squeezed out, gone
+                    rested or not self.touching()  # or squeezed out, gone
                 ):
                     closed_at_rest = rested
                     break
@@ -667,7 +641,7 @@ class _Run:
 
     def _maybe_lost(self, i: int) -> None:
         if self.fast and i % self.s.lost_check_every_steps == 0:
-            why = self.lost(exact=False)
+            why = self.lost()
             if why:
                 raise _TrialEnd("slipped", why)
 
@@ -790,7 +764,6 @@ def run_trial(
             outcome, reason = "error", f"pybullet error: {exc}"
         if run.pose_g2o_closed is not None and outcome != "error":
             disp, rot = run.drift()
-            run.n_fingers = len(run.touching())  # exact (the periodic checks may not count)
         else:
             disp, rot = float("nan"), float("nan")
         if run.record:

@@ -118,3 +118,25 @@ def test_reflection_and_bad_shapes_are_refused() -> None:
         tf.check_transform(T)
     with pytest.raises(ValueError, match="unit norm"):
         tf.quat_wxyz_to_matrix([2.0, 0, 0, 0])
+
+
+def test_pose_tuples_compose_and_invert_like_matrices():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        A = tf.make_transform(
+            tf.rotation_about_axis(rng.normal(size=3), rng.uniform(-3, 3)), rng.normal(size=3)
+        )
+        B = tf.make_transform(
+            tf.rotation_about_axis(rng.normal(size=3), rng.uniform(-3, 3)), rng.normal(size=3)
+        )
+        a = tuple(map(tuple, tf.pose_to_pybullet(A)))
+        b = tuple(map(tuple, tf.pose_to_pybullet(B)))
+        np.testing.assert_allclose(tf.pose_from_pybullet(*tf.compose_pq(a, b)), A @ B, atol=1e-12)
+        np.testing.assert_allclose(
+            tf.pose_from_pybullet(*tf.invert_pq(a)), tf.invert(A), atol=1e-12
+        )
+    # double precision, unlike PyBullet's own multiplyTransforms (single precision)
+    p, _ = tf.compose_pq(
+        ((0.1, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0)), ((0.2, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+    )
+    assert p[0] == 0.1 + 0.2

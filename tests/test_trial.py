@@ -264,18 +264,18 @@ def test_blow_up_is_error_and_the_batch_goes_on(grippers_dir):
 
 
 @pytest.fixture(scope="module")
-def mustard(ycbv_dir):
+def tuna_can(ycbv_dir):
     return load_object_mesh(ycbv_dir / "models" / "obj_000006.ply")
 
 
-def test_build_library_and_evaluate_instance_on_real_mesh(mustard, grippers_dir):
+def test_build_library_and_evaluate_instance_on_real_mesh(tuna_can, grippers_dir):
     spec = get_gripper("franka", grippers_dir=grippers_dir)
-    grasps = sample_antipodal_grasps(mustard, spec, n_candidates=8, seed=3, mesh_units="m")
+    grasps = sample_antipodal_grasps(tuna_can, spec, n_candidates=8, seed=3, mesh_units="m")
     # one candidate is moved 5 m away: the batch reports an error for it and goes on
     T = np.array(grasps.T_o2g)
     T[0, :3, 3] += [5.0, 0.0, 0.0]
     grasps = replace(grasps, T_o2g=T)
-    lib = build_library(mustard, spec, grasps)
+    lib = build_library(tuna_can, spec, grasps)
     assert len(lib.outcomes) == len(grasps) and lib.outcomes[0] == "error"
     assert set(lib.outcomes) <= {"success", "slipped", "no_contact", "collision", "error"}
     ok = [i for i, o in enumerate(lib.outcomes) if o == "success"]
@@ -287,26 +287,26 @@ def test_build_library_and_evaluate_instance_on_real_mesh(mustard, grippers_dir)
     T_w2c = make_transform(None, (0.0, 0.0, 0.5))
     T_c2o = make_transform(np.diag([1.0, -1.0, -1.0]), (0.02, -0.01, 0.6))
     same = evaluate_instance(
-        lib.library, T_w2c, T_c2o, T_c2o, mustard, spec, library_ids=lib.library_ids
+        lib.library, T_w2c, T_c2o, T_c2o, tuna_can, spec, library_ids=lib.library_ids
     )
     assert len(same.G_gt) >= 1
     assert same.est_outcomes == tuple("success" for _ in same.G_gt) and same.S_est == 1.0
     # a 6 cm error: the linkage keeps library id -> gt -> est
     T_c2o_est = T_c2o @ make_transform(None, (0.0, 0.0, 0.06))
     off = evaluate_instance(
-        lib.library, T_w2c, T_c2o, T_c2o_est, mustard, spec, library_ids=lib.library_ids
+        lib.library, T_w2c, T_c2o, T_c2o_est, tuna_can, spec, library_ids=lib.library_ids
     )
     link = off.linkage()
     assert [i for i, *_ in link] == lib.library_ids.tolist()
     for _i, gt, est in link:
         assert (est is None) == (gt != "success")
     assert off.S_est < 1.0
-    assert mesh_content_hash(mustard) == grasps.mesh_hash
+    assert mesh_content_hash(tuna_can) == grasps.mesh_hash
     other = get_gripper("wsg_50", grippers_dir=grippers_dir)
     with pytest.raises(
         ValueError, match="planned for gripper 'franka', asked to run with 'wsg_50'"
     ):
-        evaluate_instance(lib.library, T_w2c, T_c2o, T_c2o, mustard, other)
+        evaluate_instance(lib.library, T_w2c, T_c2o, T_c2o, tuna_can, other)
 
 
 def test_cli_trial_json_and_record(tmp_path, grippers_dir):
