@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import os
 import sys
 import tempfile
@@ -321,7 +322,7 @@ class PhysicsWorld:
     def object_speed(self) -> tuple[float, float]:
         """Linear (m/s) and angular (rad/s) speed of the object."""
         v, w = pb.getBaseVelocity(self.object, physicsClientId=self.client)
-        return float(np.linalg.norm(v)), float(np.linalg.norm(w))
+        return math.hypot(*v), math.hypot(*w)
 
     # ---- lifecycle ---------------------------------------------------------------------------
     def reset(self) -> None:

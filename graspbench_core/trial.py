@@ -454,8 +454,7 @@ class _Run:
             self._sample()
 
     def check_blowup(self) -> None:
-        lin, ang = pb.getBaseVelocity(self.w.object, physicsClientId=self.c)
-        v, wv = math.hypot(*lin), math.hypot(*ang)
+        v, wv = self.w.object_speed()
         pos = pb.getBasePositionAndOrientation(self.w.object, physicsClientId=self.c)[0]
         if not (math.isfinite(v) and math.isfinite(wv) and all(map(math.isfinite, pos))):
             raise _TrialEnd("error", "physics blow-up: non-finite object state")
