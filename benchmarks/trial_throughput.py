@@ -183,6 +183,9 @@ def report(results: list[dict[str, Any]], perturb_m: float) -> None:
             f"agreement {g['agree'] / g['n']:6.1%}{floor}"
         )
     n = totals["n"]
+    if n == 0:
+        print("\nno grasps were run (every pair was skipped)")
+        return
     ratio = totals["ref_wall"] / totals["fast_wall"]
     agreement = totals["agree"] / n
     print(f"\nall: {n} grasps (one process = one core; walls summed over processes)")
