@@ -163,8 +163,9 @@ def refit_hulls(
 ) -> list[trimesh.Trimesh]:
     """Each hull replaced by the convex hull of the mesh vertices inside it (object frame, m).
 
-    A vertex inside no hull (rare) joins the hull it is closest to being inside. A hull with
-    fewer than four (or only coplanar) vertices of its own keeps its V-HACD shape.
+    Flat or degenerate V-HACD hulls (no volume) are dropped first; ``ValueError`` when none is
+    left. A vertex inside no hull (rare) joins the hull it is closest to being inside. A hull
+    with fewer than four (or only coplanar) vertices of its own keeps its V-HACD shape.
     """
     hulls = []
     for v in hull_vertices:
