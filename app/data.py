@@ -382,11 +382,13 @@ class InspectorData:
             T_c2o_est, instance.T_c2o_gt, instance.K, self.error_context(instance.obj_id)
         )
 
-    def trial_settings(self, *, full_lift: bool = False) -> Any:
-        """The ``TrialSettings`` of live trials: the store's ``[trial]`` overrides when a store
-        is loaded (so a re-run is the stored trial), else the defaults. ``full_lift`` runs the
+    def trial_settings(self, obj_id: int | None = None, *, full_lift: bool = False) -> Any:
+        """The ``TrialSettings`` of live trials on object ``obj_id``: the store's ``[trial]``
+        overrides when a store is loaded (so a re-run is the stored trial; its
+        ``object_mass`` resolved for the object), else the defaults. ``full_lift`` runs the
         whole lift and hold instead of ending at rest a millimetre or two into the lift (the
         fast protocol's early end, which the batch runner uses), for replays that show it."""
+        from graspbench_core.object_masses import resolve_object_mass_kg
         from graspbench_core.trial import TrialSettings
 
         overrides: dict[str, Any] = {}
@@ -395,6 +397,9 @@ class InspectorData:
             if isinstance(trial, dict):
                 overrides.update(trial)
                 break
+        mass = overrides.pop("object_mass", None)
+        if mass is not None and obj_id is not None:
+            overrides["object_mass_kg"] = resolve_object_mass_kg(mass, obj_id)
         known = {f.name for f in dataclasses.fields(TrialSettings)}
         unknown = sorted(set(overrides) - known)
         if unknown:
@@ -446,9 +451,20 @@ class InspectorData:
                 n_candidates=n,
                 seed=seed,
                 mesh_source=f"{mesh_source}:obj_{obj_id:06d}",
+                collision_free=self.collision_free,
             )
 
         return self._cache.get(("grasps", mesh_source, gripper, obj_id), compute)
+
+    @property
+    def collision_free(self) -> bool:
+        """Whether candidates are collision-filtered: the store's ``[sampling]`` choice, else
+        False (the paper's candidates)."""
+        for settings in (self.store_meta.get("settings") or {}).values():
+            sampling = settings.get("sampling") if isinstance(settings, dict) else None
+            if isinstance(sampling, dict):
+                return bool(sampling.get("collision_free", False))
+        return False
 
     def _store_sampling(self) -> tuple[int, int]:
         """``(n_candidates, seed)``: the store's sampling settings when it has them."""

@@ -33,6 +33,11 @@ def _condition(r: Resolved) -> str:
     return "gt->recon" if plan == "gt" else "recon->recon"
 
 
+def _result_float(out: TrialOutcome, name: str) -> float:
+    value = getattr(out.result, name, None) if out.result is not None else None
+    return float("nan") if value is None else float(value)
+
+
 def trial_row(
     data: InspectorData,
     r: Resolved,
@@ -70,6 +75,12 @@ def trial_row(
         "sim_time_s": out.sim_time_s,
         "wall_time_s": out.wall_time_s,
         "error_reason": out.reason if out.outcome == "error" else "",
+        "reason": out.reason,
+        "slip_mm": _result_float(out, "displacement_m") * 1000.0,
+        "slip_deg": _result_float(out, "rotation_deg"),
+        "detected": True,
+        "collision_free": bool(data.collision_free),
+        "object_mass_kg": float(data.trial_settings(inst.obj_id).object_mass_kg),
         "diameter_mm": info.diameter_mm if info is not None else float("nan"),
         "symmetric": bool(
             info is not None
@@ -147,7 +158,7 @@ def evaluate_candidates(
     total = 3 * n
     done = 0
 
-    settings = data.trial_settings()
+    settings = data.trial_settings(r.instance.obj_id)
 
     def run(stage: str, mesh: Any, T_w2o: np.ndarray, T_w2g: np.ndarray, i: int) -> Any:
         req = TrialRequest(

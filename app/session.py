@@ -424,7 +424,9 @@ class ClientSession:
             T_w2g=r.T_w2g_exec,
             width_m=r.width_m,
             mesh_key=f"gt:{r.instance.obj_id}",
-            settings=self.data.trial_settings(full_lift=bool(self.trial_panel.full_lift.value)),
+            settings=self.data.trial_settings(
+                r.instance.obj_id, full_lift=bool(self.trial_panel.full_lift.value)
+            ),
         )
 
     def run_trial(self) -> TrialJob | None:

@@ -25,9 +25,16 @@ given relative to the dataset root, which is tried second)::
     [sampling]
     n_candidates = 5000
     seed = 0
+    collision_free = false                   # true: drop candidates whose palm / fingers are
+                                             # inside the object (the paper keeps them)
+
+    [evaluation]
+    missing = "fail"                         # an instance the estimator missed: S_est 0
+                                             # ("fail", the paper) or no rows ("skip")
 
     [trial]                                  # optional overrides of the trial settings
     solver_iterations = 50
+    object_mass = 0.2                        # kg, or "ycb": each object's measured mass
 
     [output]
     store = "results_store"
@@ -47,7 +54,7 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 try:
     import tomllib
@@ -57,6 +64,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10 (pyproject: tomli 
 from .bop.dataset import find_model_file
 from .grippers import GRIPPER_NAMES
 from .meshes import MESH_SUFFIXES
+from .object_masses import resolve_object_mass_kg
 from .results_schema import CONDITIONS
 
 __all__ = [
@@ -74,7 +82,7 @@ log = logging.getLogger(__name__)
 TrialValue = bool | int | float | str
 _RESULTS_HEADER = ("scene_id", "im_id", "obj_id", "score", "R", "t", "time")
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
-_CONFIG_HASH_VERSION = 1
+_CONFIG_HASH_VERSION = 2
 
 
 class ConfigError(ValueError):
@@ -141,9 +149,32 @@ class ExperimentConfig:
     n_candidates: int
     seed: int
     trial_overrides: tuple[tuple[str, TrialValue], ...]
-    """``(setting name, value)`` pairs, sorted by name."""
+    """``(setting name, value)`` pairs, sorted by name (``object_mass`` is not among them: it is
+    resolved per object, :meth:`object_mass_kg`)."""
     store: Path
     """The output results store folder (absolute)."""
+    collision_free: bool = False
+    """Sampler: drop candidates whose palm or fingers are inside the object (the paper keeps
+    them, and they end as ``collision``)."""
+    missing: Literal["fail", "skip"] = "fail"
+    """An instance without an estimate: ``fail`` (S_est 0, its est rows say ``missed``) or
+    ``skip`` (no rows)."""
+    object_mass: float | str | None = None
+    """``[trial] object_mass``: kg for every object, ``"ycb"`` for each object's measured mass,
+    None for the trial's default (``TrialSettings.object_mass_kg``)."""
+
+    def object_mass_kg(self, obj_id: int) -> float | None:
+        """The physical mass of object ``obj_id`` in this experiment (None: the trial default)."""
+        if self.object_mass is None:
+            return None
+        return resolve_object_mass_kg(self.object_mass, obj_id)
+
+    def task_trial_overrides(self, obj_id: int) -> tuple[tuple[str, TrialValue], ...]:
+        """The trial overrides of a task on object ``obj_id`` (its mass included)."""
+        mass = self.object_mass_kg(obj_id)
+        if mass is None:
+            return self.trial_overrides
+        return tuple(sorted({**dict(self.trial_overrides), "object_mass_kg": mass}.items()))
 
     @property
     def split_dir(self) -> Path:
@@ -186,8 +217,15 @@ class ExperimentConfig:
         """The settings :func:`config_hash` covers, as JSON-ready data (saved in the store)."""
         return {
             "hash_version": _CONFIG_HASH_VERSION,
-            "sampling": {"n_candidates": self.n_candidates, "seed": self.seed},
-            "trial": dict(self.trial_overrides),
+            "sampling": {
+                "n_candidates": self.n_candidates,
+                "seed": self.seed,
+                "collision_free": self.collision_free,
+            },
+            "trial": {
+                **dict(self.trial_overrides),
+                **({} if self.object_mass is None else {"object_mass": self.object_mass}),
+            },
         }
 
 
@@ -339,6 +377,7 @@ _TOP = (
     "mesh_sources",
     "estimators",
     "sampling",
+    "evaluation",
     "trial",
     "output",
 )
@@ -493,11 +532,36 @@ def load_config(path: str | Path) -> ExperimentConfig:
             raise ld.error(ckey, f"condition {c!r} needs an estimator with {need}; none is given")
 
     sampling = ld.table(data, "sampling", required=False)
-    ld.check_keys(sampling, "sampling", ("n_candidates", "seed"))
+    ld.check_keys(sampling, "sampling", ("n_candidates", "seed", "collision_free"))
     n_candidates = ld.integer(sampling, "sampling.n_candidates", default=5000, minimum=1)
     seed = ld.integer(sampling, "sampling.seed", default=0, minimum=0)
+    collision_free = sampling.get("collision_free", False)
+    if not isinstance(collision_free, bool):
+        raise ld.error("sampling.collision_free", f"expected true or false, got {collision_free!r}")
 
-    trial = ld.table(data, "trial", required=False)
+    evaluation = ld.table(data, "evaluation", required=False)
+    ld.check_keys(evaluation, "evaluation", ("missing",))
+    missing = evaluation.get("missing", "fail")
+    if missing not in ("fail", "skip"):
+        raise ld.error(
+            "evaluation.missing",
+            f"expected 'fail' (a missed instance has S_est 0) or 'skip' (left out), got "
+            f"{missing!r}",
+        )
+
+    trial = dict(ld.table(data, "trial", required=False))
+    object_mass: float | str | None = None
+    if "object_mass" in trial:
+        if "object_mass_kg" in trial:
+            raise ld.error("trial.object_mass", "given with object_mass_kg; keep one")
+        object_mass = trial.pop("object_mass")
+        try:
+            for obj_id in objects:
+                resolve_object_mass_kg(object_mass, obj_id)  # type: ignore[arg-type]
+        except ValueError as exc:
+            raise ld.error("trial.object_mass", str(exc)) from exc
+        if not isinstance(object_mass, str):
+            object_mass = float(object_mass)  # type: ignore[arg-type]
     known = _known_trial_settings()
     overrides = []
     for k, v in sorted(trial.items()):
@@ -511,6 +575,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
         if isinstance(default, bool | int | float | str):
             v = _coerce_trial_value(v, default, ld, f"trial.{k}")
         overrides.append((k, v))
+    _check_trial_settings(overrides, ld)
 
     output = ld.table(data, "output")
     ld.check_keys(output, "output", ("store",))
@@ -532,4 +597,23 @@ def load_config(path: str | Path) -> ExperimentConfig:
         seed=seed,
         trial_overrides=tuple(overrides),
         store=store,
+        collision_free=collision_free,
+        missing=missing,
+        object_mass=object_mass,
     )
+
+
+def _check_trial_settings(overrides: list[tuple[str, TrialValue]], ld: _Loader) -> None:
+    """Build the trial settings once, so a bad value fails here naming its key, not in a task."""
+    try:
+        from .trial import TrialSettings
+    except Exception as exc:  # a broken trial module must not hide config errors
+        log.debug("trial settings not checked: %s", exc)
+        return
+    try:
+        TrialSettings(**dict(overrides))
+    except ValueError as exc:
+        msg = str(exc)
+        field = msg.split(":", 1)[0].removeprefix("TrialSettings.")
+        key = f"trial.{field}" if field in dict(overrides) else "trial"
+        raise ld.error(key, msg.split(":", 1)[-1].strip()) from exc

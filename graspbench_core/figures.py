@@ -65,6 +65,7 @@ OUTCOME_COLORS: dict[str, str] = {
     "no_contact": "#7f7f7f",
     "collision": "#d62728",
     "error": "#7b2cbf",
+    "missed": "#000000",
 }
 """One colour per outcome, shared by every figure (and the inspector)."""
 

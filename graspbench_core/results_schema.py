@@ -19,7 +19,21 @@ Row conventions (what the runner must write)
   ``(mesh_source, gripper, obj_id)`` candidate set, so library, gt and est rows link by it.
 - Mesh names per condition: ``gt->gt``: ``mesh_source == est_mesh == "gt"``; ``gt->recon``:
   ``mesh_source == "gt"``, ``est_mesh`` a reconstruction; ``recon->recon``: both reconstructions.
-- ``outcome == "error"`` rows carry a non-empty ``error_reason``.
+- ``outcome == "error"`` rows carry a non-empty ``error_reason``; ``reason`` says on every
+  trial row what happened, in numbers (the failing check, or the in-hand motion of a success).
+- ``slip_mm`` / ``slip_deg``: how far the object moved / turned in the gripper frame between the
+  end of closing and the end of the trial (NaN when the trial ended before closing).
+- ``stage="library_on_gt"``: a candidate planned on a reconstruction (``mesh_source``) executed
+  on the **GT** object at the canonical pose (the paper's conclusion: flawed meshes lead to
+  "collisions with the actual object"). Not written for ``mesh_source == "gt"``, where it is the
+  library itself. Instance keys and pose errors as on library rows.
+- Missed detections: when the estimator has no estimate for an instance (and the config's
+  ``[evaluation] missing = "fail"``), the instance's gt rows are run as usual and every ``G_gt``
+  grasp gets an est row with ``outcome="missed"``, ``phase="spawn"``, ``n_steps=0``, NaN pose
+  errors; every gt and est row of that task has ``detected=False``. Library rows have
+  ``detected=True``.
+- ``collision_free``: whether the candidate set was collision-filtered by the sampler (the
+  paper's candidates are not: ``False``). ``object_mass_kg``: the physical object's mass.
 """
 
 from __future__ import annotations
@@ -42,6 +56,7 @@ __all__ = [
     "POSE_ERROR_COLUMNS",
     "SCHEMA",
     "STAGES",
+    "TRIAL_OUTCOMES",
     "Condition",
     "Outcome",
     "Stage",
@@ -49,16 +64,20 @@ __all__ = [
     "to_table",
 ]
 
-Stage = Literal["library", "gt", "est"]
+Stage = Literal["library", "library_on_gt", "gt", "est"]
 Condition = Literal["gt->gt", "gt->recon", "recon->recon"]
-Outcome = Literal["success", "slipped", "no_contact", "collision", "error"]
+Outcome = Literal["success", "slipped", "no_contact", "collision", "error", "missed"]
 
-STAGES: tuple[str, ...] = ("library", "gt", "est")
-"""Where a trial belongs: the grasp library, execution at the true pose, at the estimated pose."""
+STAGES: tuple[str, ...] = ("library", "library_on_gt", "gt", "est")
+"""Where a trial belongs: the grasp library, a reconstruction's candidates on the GT object,
+execution at the true pose, at the estimated pose."""
 CONDITIONS: tuple[str, ...] = ("gt->gt", "gt->recon", "recon->recon")
 """Which mesh serves which purpose (``planned on -> pose estimated against``); see PROTOCOL.md."""
-OUTCOMES: tuple[str, ...] = ("success", "slipped", "no_contact", "collision", "error")
-"""Trial outcomes, in the order figures stack them."""
+TRIAL_OUTCOMES: tuple[str, ...] = ("success", "slipped", "no_contact", "collision", "error")
+"""What a simulated trial can end in (``graspbench_core.trial.OUTCOMES``)."""
+OUTCOMES: tuple[str, ...] = (*TRIAL_OUTCOMES, "missed")
+"""Row outcomes, in the order figures stack them: the trial outcomes, then ``missed`` (an est row
+of an instance the estimator did not detect: no trial was run)."""
 PHASES: tuple[str, ...] = ("spawn", "approach", "close", "lift", "hold")
 """Trial phases in protocol order (``phase`` is the one the trial ended in); the same as
 ``graspbench_core.trial.PHASES``."""
@@ -87,6 +106,9 @@ COLUMNS: dict[str, pa.DataType] = {
     "sim_time_s": pa.float64(),
     "wall_time_s": pa.float64(),
     "error_reason": pa.string(),
+    "reason": pa.string(),
+    "slip_mm": pa.float64(),
+    "slip_deg": pa.float64(),
     "te_mm": pa.float64(),
     "re_deg": pa.float64(),
     "add_mm": pa.float64(),
@@ -96,6 +118,9 @@ COLUMNS: dict[str, pa.DataType] = {
     "diameter_mm": pa.float64(),
     "symmetric": pa.bool_(),
     "width_m": pa.float64(),
+    "detected": pa.bool_(),
+    "collision_free": pa.bool_(),
+    "object_mass_kg": pa.float64(),
     "settings_hash": pa.string(),
     "seed": pa.int64(),
 }
@@ -206,19 +231,35 @@ def _check_values(table: pa.Table) -> None:
         if empty.any():
             raise _bad(name, col[name][empty], "a non-empty string")
 
-    lib = col["stage"] == "library"
+    lib = np.isin(col["stage"], ("library", "library_on_gt"))
+    where = "stage=library/library_on_gt"
     for name in ("condition", "estimator", "est_mesh"):
         bad = lib & (col[name] != "")
         if bad.any():
-            raise _bad(name, col[name][bad], '"" on library rows', where="stage=library")
+            raise _bad(name, col[name][bad], '"" on library rows', where=where)
     for name in _INSTANCE_KEYS:
         bad = lib & (col[name] != -1)
         if bad.any():
-            raise _bad(name, col[name][bad], "-1 on library rows", where="stage=library")
+            raise _bad(name, col[name][bad], "-1 on library rows", where=where)
     for name in POSE_ERROR_COLUMNS:
         bad = lib & ~np.isnan(col[name])
         if bad.any():
-            raise _bad(name, col[name][bad], "NaN on library rows", where="stage=library")
+            raise _bad(name, col[name][bad], "NaN on library rows", where=where)
+    bad = lib & ~col["detected"]
+    if bad.any():
+        raise _bad("detected", col["detected"][bad], "True on library rows", where=where)
+    bad = (col["stage"] == "library_on_gt") & (col["mesh_source"] == "gt")
+    if bad.any():
+        raise _bad(
+            "mesh_source", col["mesh_source"][bad], "a reconstruction", where="stage=library_on_gt"
+        )
+    missed = col["outcome"] == "missed"
+    bad = missed & ((col["stage"] != "est") | col["detected"])
+    if bad.any():
+        raise _bad("outcome", col["outcome"][bad], "'missed' only on est rows with detected=False")
+    bad = (col["stage"] == "est") & ~col["detected"] & ~missed
+    if bad.any():
+        raise _bad("outcome", col["outcome"][bad], "'missed' on est rows with detected=False")
 
     inst = ~lib
     bad = inst & ~np.isin(col["condition"], CONDITIONS)
@@ -296,6 +337,12 @@ def synthetic_rows(
         oc = out["outcome"]
         out["phase"] = np.vectorize(phase_of.get, otypes=[object])(oc) if n else oc
         out["error_reason"] = np.where(oc == "error", "synthetic: non-finite state", "")
+        out["reason"] = np.char.add("synthetic: ", oc.astype(str)) if n else oc.astype(str)
+        out["slip_mm"] = rng.uniform(0.0, 10.0, n)
+        out["slip_deg"] = rng.uniform(0.0, 10.0, n)
+        out["detected"] = np.ones(n, dtype=bool)
+        out["collision_free"] = np.zeros(n, dtype=bool)
+        out["object_mass_kg"] = np.full(n, 0.2)
         out["n_steps"] = rng.integers(200, 1200, n).astype(np.int32)
         out["sim_time_s"] = out["n_steps"] / 240.0
         out["wall_time_s"] = out["sim_time_s"] * rng.uniform(0.01, 0.05, n)

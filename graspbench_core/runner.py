@@ -5,7 +5,8 @@ Two stages, as PROTOCOL.md defines them:
 1. **Library tasks**, one per (mesh source, gripper, object): sample the candidates on that mesh
    (seeded, cached as ``.npz`` in the store's ``grasps/`` folder) and simulate each at the
    canonical pose (:func:`graspbench_core.stages.build_library`). One ``stage="library"`` row per
-   candidate.
+   candidate; for a reconstruction also one ``stage="library_on_gt"`` row per candidate, the same
+   grasp executed on the GT object at the canonical pose.
 2. **Evaluation tasks**, one per (condition, estimator, gripper, GT instance) with an estimate:
    the successful library grasps of the planning mesh executed at the true pose, then exactly the
    ones that succeeded there at the estimated pose, on the GT mesh at its true pose
@@ -14,8 +15,9 @@ Two stages, as PROTOCOL.md defines them:
 
 The store is written only by this process (one writer); workers return rows. A task already in
 the store is never recomputed, so rerunning the same command resumes a run that was killed.
-GT instances without an estimate (missed by the estimator) get no trials and are counted in the
-summary as ``missed``.
+GT instances without an estimate (missed by the estimator) are counted in the summary as
+``missed``; with ``[evaluation] missing = "fail"`` (the default) they are evaluation tasks whose
+gt rows are run and whose ``G_gt`` grasps get ``outcome="missed"`` est rows (S_est 0).
 """
 
 from __future__ import annotations
@@ -82,6 +84,11 @@ class LibraryTask:
     trial_overrides: tuple[tuple[str, Any], ...] = ()
     diameter_mm: float = float("nan")
     symmetric: bool = False
+    collision_free: bool = False
+    """Sample collision-filtered candidates (the paper does not)."""
+    gt_mesh_path: str = ""
+    """For a reconstruction: the GT mesh, on which every candidate is also executed
+    (``stage="library_on_gt"``); ``""`` for the GT mesh source itself."""
 
 
 @dataclass(frozen=True)
@@ -113,6 +120,9 @@ class EvalTask:
     symmetric: bool
     seed: int
     trial_overrides: tuple[tuple[str, Any], ...] = ()
+    collision_free: bool = False
+    detected: bool = True
+    """False: the estimator missed the instance (``T_c2o_est`` is unused, rows say ``missed``)."""
 
 
 @dataclass(frozen=True)
@@ -196,6 +206,18 @@ def _load_grasps(path: str, mtime_ns: int, size: int):
     return GraspSet.load(path)
 
 
+def _check_same_candidates(grasps, collision_free: bool, path: Path) -> None:
+    """A cached candidate set is reused only when it was sampled with the same filter."""
+    have = bool(grasps.params.get("collision_free", True))  # sets before the option: filtered
+    if have != collision_free:
+        want = "collision-free" if collision_free else "unfiltered (the paper's)"
+        got = "collision-free" if have else "unfiltered"
+        raise ValueError(
+            f"{path}: cached candidate set is {got}, this run asks for {want} candidates; use "
+            "another store, or delete the file to sample it again"
+        )
+
+
 def _check_same_gripper_model(grasps, spec, path: Path) -> None:
     """A cached candidate set is reused only for the gripper model it was sampled for."""
     have = (grasps.gripper, grasps.gripper_model_source, grasps.gripper_urdf_hash)
@@ -217,6 +239,7 @@ def _grasps(task: LibraryTask | EvalTask, mesh=None):
         st = path.stat()  # the key changes if the file is ever replaced
         grasps = _load_grasps(str(path), st.st_mtime_ns, st.st_size)
         _check_same_gripper_model(grasps, _gripper(task.gripper, task.grippers_dir), path)
+        _check_same_candidates(grasps, task.collision_free, path)
         return grasps
     if not isinstance(task, LibraryTask):
         raise FileNotFoundError(f"{path}: candidate set of the library task not found")
@@ -226,13 +249,14 @@ def _grasps(task: LibraryTask | EvalTask, mesh=None):
         n_candidates=task.n_candidates,
         seed=task.seed,
         mesh_source=task.mesh_path,
+        collision_free=task.collision_free,
     )
     path.parent.mkdir(parents=True, exist_ok=True)
     grasps.save(path)
     return grasps
 
 
-def _base_row(task: LibraryTask | EvalTask, spec, settings_hash: str) -> dict[str, Any]:
+def _base_row(task: LibraryTask | EvalTask, spec, settings) -> dict[str, Any]:
     return {
         "task_id": task.task_id,
         "obj_id": task.obj_id,
@@ -241,8 +265,11 @@ def _base_row(task: LibraryTask | EvalTask, spec, settings_hash: str) -> dict[st
         "mesh_source": task.mesh_source,
         "diameter_mm": task.diameter_mm,
         "symmetric": task.symmetric,
-        "settings_hash": settings_hash,
+        "settings_hash": _settings_hash(settings),
         "seed": task.seed,
+        "detected": getattr(task, "detected", True),
+        "collision_free": task.collision_free,
+        "object_mass_kg": settings.object_mass_kg,
     }
 
 
@@ -256,6 +283,27 @@ def _trial_row(base: dict[str, Any], grasp_id: int, width_m: float, result) -> d
         "sim_time_s": float(result.sim_time_s),
         "wall_time_s": float(result.wall_time_s),
         "error_reason": result.reason if result.outcome == "error" else "",
+        "reason": result.reason,
+        "slip_mm": float(result.displacement_m) * 1000.0,
+        "slip_deg": float(result.rotation_deg),
+        "width_m": float(width_m),
+    }
+
+
+def _missed_row(base: dict[str, Any], grasp_id: int, width_m: float) -> dict[str, Any]:
+    """The est row of a ``G_gt`` grasp of an instance the estimator missed (no trial)."""
+    return {
+        **base,
+        "grasp_id": int(grasp_id),
+        "outcome": "missed",
+        "phase": "spawn",
+        "n_steps": 0,
+        "sim_time_s": 0.0,
+        "wall_time_s": 0.0,
+        "error_reason": "",
+        "reason": "the estimator has no estimate for this instance: nothing to execute",
+        "slip_mm": float("nan"),
+        "slip_deg": float("nan"),
         "width_m": float(width_m),
     }
 
@@ -277,8 +325,7 @@ def execute_task(task: LibraryTask | EvalTask, ids: tuple[int, ...] | None = Non
 
     spec = _gripper(task.gripper, task.grippers_dir)
     settings = _settings(task.trial_overrides)
-    s_hash = _settings_hash(settings)
-    base = _base_row(task, spec, s_hash)
+    base = _base_row(task, spec, settings)
     nan_errors = dict.fromkeys(POSE_ERROR_COLUMNS, float("nan"))
     if isinstance(task, LibraryTask):
         mesh = _mesh(task.mesh_path)
@@ -291,7 +338,16 @@ def execute_task(task: LibraryTask | EvalTask, ids: tuple[int, ...] | None = Non
             {**_trial_row(base, i, grasps.width_m[i], r), "stage": "library"}
             for i, r in zip(cand.tolist(), lib.results, strict=True)
         ]
-        results = lib.results
+        results = list(lib.results)
+        if task.gt_mesh_path:  # a reconstruction's candidates on the actual (GT) object
+            on_gt = stages.build_library(
+                _mesh(task.gt_mesh_path), spec, grasps.select(cand), settings=settings
+            )
+            rows += [
+                {**_trial_row(base, i, grasps.width_m[i], r), "stage": "library_on_gt"}
+                for i, r in zip(cand.tolist(), on_gt.results, strict=True)
+            ]
+            results += on_gt.results
     else:
         mesh = _mesh(task.physical_mesh_path)
         grasps = _grasps(task)
@@ -300,7 +356,7 @@ def execute_task(task: LibraryTask | EvalTask, ids: tuple[int, ...] | None = Non
             grasps.select(ids),
             np.asarray(task.T_w2c).reshape(4, 4),
             np.asarray(task.T_c2o_gt).reshape(4, 4),
-            np.asarray(task.T_c2o_est).reshape(4, 4),
+            np.asarray(task.T_c2o_est).reshape(4, 4) if task.detected else None,
             mesh,
             spec,
             library_ids=ids,
@@ -317,13 +373,16 @@ def execute_task(task: LibraryTask | EvalTask, ids: tuple[int, ...] | None = Non
         base.update(dict(task.pose_errors))
         rows = []
         results = [*ev.gt_results, *ev.est_results]
-        for stage, gids, stage_results in (
-            ("gt", ev.library_ids, ev.gt_results),
-            ("est", ev.G_gt, ev.est_results),
-        ):
-            for grasp_id, r in zip(gids.tolist(), stage_results, strict=True):
+        for grasp_id, r in zip(ev.library_ids.tolist(), ev.gt_results, strict=True):
+            rows.append({**_trial_row(base, grasp_id, grasps.width_m[grasp_id], r), "stage": "gt"})
+        if ev.detected:
+            for grasp_id, r in zip(ev.G_gt.tolist(), ev.est_results, strict=True):
                 row = _trial_row(base, grasp_id, grasps.width_m[grasp_id], r)
-                rows.append({**row, "stage": stage})
+                rows.append({**row, "stage": "est"})
+        else:
+            for grasp_id in ev.G_gt.tolist():
+                row = _missed_row(base, grasp_id, grasps.width_m[grasp_id])
+                rows.append({**row, "stage": "est"})
     return TaskOutput(
         rows=pd.DataFrame(rows) if rows else empty_rows(),
         n_trials=len(results),
@@ -364,9 +423,11 @@ def plan_library_tasks(cfg: ExperimentConfig, dataset: BopDataset) -> list[Libra
                         n_candidates=cfg.n_candidates,
                         seed=_stable_seed(cfg.seed, source, gripper, obj_id),
                         grasps_path=str(_grasps_path(cfg.store, source, gripper, obj_id)),
-                        trial_overrides=cfg.trial_overrides,
+                        trial_overrides=cfg.task_trial_overrides(obj_id),
                         diameter_mm=info.diameter_mm,
                         symmetric=info.is_symmetric,
+                        collision_free=cfg.collision_free,
+                        gt_mesh_path="" if source == "gt" else str(cfg.mesh_path("gt", obj_id)),
                     )
                 )
     return out
@@ -385,7 +446,8 @@ class MatchedInstance:
     planned_on: str
     est_mesh: str
     instance: Instance
-    T_c2o_est: NDArray[np.float64]
+    T_c2o_est: NDArray[np.float64] | None
+    """None: the estimator missed the instance."""
     pose_errors: tuple[tuple[str, float], ...]
 
 
@@ -394,8 +456,11 @@ def match_instances(
 ) -> tuple[list[MatchedInstance], int]:
     """Every (evaluation, GT instance) with an estimate, with its pose errors (no library needed).
 
-    Returns the matches and the number of (evaluation, instance) pairs without an estimate.
+    With ``cfg.missing == "fail"`` the instances without an estimate are matches too, with
+    ``T_c2o_est=None`` and NaN pose errors. Returns the matches and the number of
+    (evaluation, instance) pairs without an estimate.
     """
+    nan_errors = tuple((c, float("nan")) for c in POSE_ERROR_COLUMNS)
     t0 = time.perf_counter()
     instances = dataset.instances(obj_ids=cfg.objects)
     contexts: dict[int, ModelErrorContext] = {}
@@ -411,6 +476,18 @@ def match_instances(
             inst = match.instance
             if match.estimate is None:
                 missed += 1
+                if cfg.missing == "fail":
+                    out.append(
+                        MatchedInstance(
+                            condition=ev.condition,
+                            estimator=ev.estimator,
+                            planned_on=ev.planned_on,
+                            est_mesh=ev.est_mesh,
+                            instance=inst,
+                            T_c2o_est=None,
+                            pose_errors=nan_errors,
+                        )
+                    )
                 continue
             if inst.obj_id not in contexts:
                 contexts[inst.obj_id] = ModelErrorContext(
@@ -485,17 +562,41 @@ def plan_eval_tasks(
                     physical_mesh_path=str(cfg.mesh_path("gt", inst.obj_id)),
                     T_w2c=_flat(inst.T_w2c),
                     T_c2o_gt=_flat(inst.T_c2o_gt),
-                    T_c2o_est=_flat(m.T_c2o_est),
+                    T_c2o_est=_flat(inst.T_c2o_gt if m.T_c2o_est is None else m.T_c2o_est),
                     grasps_path=str(_grasps_path(cfg.store, *lib_key)),
                     grasp_ids=library_successes.get(lib_key, ()),
                     pose_errors=m.pose_errors,
                     diameter_mm=info.diameter_mm,
                     symmetric=info.is_symmetric,
                     seed=_stable_seed(cfg.seed, *lib_key),
-                    trial_overrides=cfg.trial_overrides,
+                    trial_overrides=cfg.task_trial_overrides(inst.obj_id),
+                    collision_free=cfg.collision_free,
+                    detected=m.T_c2o_est is not None,
                 )
             )
     return tasks, missed
+
+
+def instance_counts(
+    cfg: ExperimentConfig, dataset: BopDataset, matches: list[MatchedInstance]
+) -> list[dict[str, Any]]:
+    """Per (condition, estimator): GT instances of the configured objects, detected, missed."""
+    n_instances = len(dataset.instances(obj_ids=cfg.objects))
+    out = []
+    for ev in cfg.evaluations():
+        mine = [m for m in matches if (m.condition, m.estimator) == (ev.condition, ev.estimator)]
+        detected = sum(m.T_c2o_est is not None for m in mine)
+        out.append(
+            {
+                "condition": ev.condition,
+                "estimator": ev.estimator,
+                "n_instances": n_instances,
+                "n_detected": detected,
+                "n_missed": n_instances - detected,
+                "missing": cfg.missing,
+            }
+        )
+    return out
 
 
 def _library_successes(store: ResultsStore) -> dict[tuple[str, str, int], tuple[int, ...]]:
@@ -550,8 +651,9 @@ def _split(ids: tuple[int, ...], size: int) -> list[tuple[int, ...]]:
 
 
 def _parts(task: LibraryTask | EvalTask, n_candidates: int, chunk_trials: int) -> list[TaskPart]:
-    if isinstance(task, LibraryTask):
-        groups = _split(tuple(range(n_candidates)), chunk_trials)
+    if isinstance(task, LibraryTask):  # one trial per candidate, two with library_on_gt
+        per = 2 if task.gt_mesh_path else 1
+        groups = _split(tuple(range(n_candidates)), max(1, chunk_trials // per))
     else:  # up to two trials per grasp: at the true pose, then at the estimate
         groups = _split(task.grasp_ids, max(1, chunk_trials // 2))
     return [TaskPart(task, g) for g in groups]
@@ -734,7 +836,10 @@ def run_experiment(
         log.info(
             "planned %d evaluation tasks in %.1f s", len(eval_tasks), time.perf_counter() - t_plan
         )
-        store.write_plan([t.task_id for t in lib_tasks] + [t.task_id for t in eval_tasks])
+        store.write_plan(
+            [t.task_id for t in lib_tasks] + [t.task_id for t in eval_tasks],
+            instances=instance_counts(cfg, dataset, matched.result()[0]),
+        )
         # An evaluation needs its library: tasks whose library failed wait for a rerun.
         done = store.done_tasks()
         ready = [t for t in eval_tasks if _library_of(t) in done]

@@ -21,7 +21,11 @@ Algorithm (one batch, every step a numpy array operation over the batch):
    axis with a random phase. Gripper frame (``graspbench_core.grippers``): ``+x = a`` (closing
    axis, from contact 0 to contact 1), ``+z`` the approach direction (perpendicular to ``+x``),
    ``+y = z × x``, TCP at the contact midpoint.
-6. **Cheap collision pre-filter** (the physics trial does the exact check):
+6. **Optional collision pre-filter** (``collision_free=True``; off by default). As in the paper,
+   candidates are *not* filtered by default: a pose whose palm or fingers are inside the object
+   is a candidate that the physics trial's kinematic approach check ends as ``collision``
+   (PROTOCOL.md, "Grasp library"). With the filter on, the cheap checks below drop those poses
+   (the physics trial still does the exact check):
 
    - ``palm_collision``: the palm is a box in the gripper frame, ``|x| <= palm_half_x``,
      ``|y| <= palm_half_y``, from its front face at ``z = -palm_depth_m`` back to the URDF base
@@ -106,7 +110,7 @@ FINGER_ROD_SPACING_M = 0.01
 """Largest distance along ``y`` between two neighbouring rods of the finger check (a surface
 that passes between rods is not seen; wide pads get more than three rods)."""
 
-_SAMPLER_VERSION = 2
+_SAMPLER_VERSION = 3
 _MIN_BATCH = 256
 _MAX_BATCH = 65536
 
@@ -270,6 +274,7 @@ def sample_antipodal_grasps(
     mesh_units: Literal["mm", "m"] = "mm",
     mesh_source: str = "",
     grippers_dir: str | Path | None = None,
+    collision_free: bool = False,
 ) -> GraspSet:
     """Sample up to ``n_candidates`` antipodal grasp poses ``T_o2g`` of ``gripper`` on ``mesh``.
 
@@ -311,6 +316,10 @@ def sample_antipodal_grasps(
         Provenance string stored in the result (default: the path when ``mesh`` is one).
     grippers_dir
         Gripper asset folder passed to ``get_gripper`` when ``gripper`` is a name.
+    collision_free
+        Drop poses whose palm or open fingers are inside the object (``palm_collision``,
+        ``finger_collision``). Default False: the paper's candidates, where such poses stay and
+        end as ``collision`` in the trial. Recorded as ``params["collision_free"]``.
 
     Returns
     -------
@@ -462,6 +471,7 @@ def sample_antipodal_grasps(
                 cos_cone=cos_cone,
                 spacing_m=spacing_m if three_finger else None,
                 counts=counts,
+                collision_free=collision_free,
             )
             take = min(len(w), n_candidates - n_kept)
             counts["surplus"] += len(w) - take
@@ -510,6 +520,7 @@ def sample_antipodal_grasps(
     params: dict[str, float | int | str | None] = {
         "sampler": "antipodal",
         "sampler_version": _SAMPLER_VERSION,
+        "collision_free": bool(collision_free),
         "n_candidates": int(n_candidates),
         "mu": float(mu),
         "n_rotations": int(n_rotations),
@@ -563,8 +574,10 @@ def _poses_for_pairs(
     cos_cone: float,
     spacing_m: float | None,
     counts: dict[str, int],
+    collision_free: bool,
 ) -> tuple[NDArray, NDArray, NDArray]:
-    """Poses of the valid pairs (``n_rotations`` each, pair-major order), pre-filtered."""
+    """Poses of the valid pairs (``n_rotations`` each, pair-major order); with
+    ``collision_free`` the palm and finger pre-filters drop poses inside the object."""
     k = len(p1)
     r = n_rotations
     tcp = p1 + 0.5 * width[:, None] * a
@@ -615,6 +628,8 @@ def _poses_for_pairs(
         ok &= dot(n_sum, x) >= cos_cone * np.maximum(n_norm, 1e-300)
         reject(~ok, "three_finger_support")
 
+    if not collision_free:
+        return _pose_arrays(P["x"], P["y"], P["z"], P["c"], P["p1"], P["w"])
     # palm box: the base origin and the front-face grid points must be outside the object (a ray
     # from a point along +z whose first surface crossing leaves the object started inside it)
     hx, hy = palm_half_m
@@ -656,12 +671,18 @@ def _poses_for_pairs(
             t, _ = rays.first_hit(base, z)
             reject(t < depth_m, "finger_collision")
 
-    x, y, z = P["x"], P["y"], P["z"]
+    return _pose_arrays(P["x"], P["y"], P["z"], P["c"], P["p1"], P["w"])
+
+
+def _pose_arrays(
+    x: NDArray, y: NDArray, z: NDArray, tcp: NDArray, p1: NDArray, w: NDArray
+) -> tuple[NDArray, NDArray, NDArray]:
+    """``T_o2g`` (M, 4, 4), widths (M,) and contacts (M, 2, 3) from the pose columns."""
     T = np.zeros((len(x), 4, 4))
     T[:, :3, 0] = x
     T[:, :3, 1] = y
     T[:, :3, 2] = z
-    T[:, :3, 3] = P["c"]
+    T[:, :3, 3] = tcp
     T[:, 3, 3] = 1.0
-    contacts = np.stack([P["p1"], P["p1"] + P["w"][:, None] * x], axis=1)
-    return T, P["w"], contacts
+    contacts = np.stack([p1, p1 + w[:, None] * x], axis=1)
+    return T, w.copy(), contacts

@@ -64,12 +64,16 @@ class InstanceResult:
     G_gt: NDArray[np.int64]
     """Ids (from ``library_ids``) that succeeded at the true pose."""
     est_outcomes: tuple[str, ...]
-    """(|G_gt|,) outcome of each ``G_gt`` grasp at ``T_w2g_est``, in ``G_gt`` order."""
+    """(|G_gt|,) outcome of each ``G_gt`` grasp at ``T_w2g_est``, in ``G_gt`` order; all
+    ``"missed"`` for an instance the estimator did not detect."""
     est_results: tuple[TrialResult, ...]
+    """The est trials (empty for a missed instance: nothing was run)."""
+    detected: bool = True
+    """False when the estimator gave no estimate (``T_c2o_est=None``)."""
 
     @property
     def S_est(self) -> float:
-        """``|succeed at est| / |G_gt|`` (NaN when ``G_gt`` is empty)."""
+        """``|succeed at est| / |G_gt|`` (NaN when ``G_gt`` is empty; 0 for a missed instance)."""
         if len(self.G_gt) == 0:
             return float("nan")
         return sum(o == "success" for o in self.est_outcomes) / len(self.G_gt)
@@ -142,7 +146,7 @@ def evaluate_instance(
     library: GraspSet,
     T_w2c: ArrayLike,
     T_c2o_gt: ArrayLike,
-    T_c2o_est: ArrayLike,
+    T_c2o_est: ArrayLike | None,
     mesh: trimesh.Trimesh,
     gripper: GripperSpec,
     *,
@@ -153,6 +157,8 @@ def evaluate_instance(
 
     ``mesh`` is the **physical** object (the GT mesh); it is always placed at its true pose
     ``T_w2c @ T_c2o_gt``. ``library_ids`` names the library grasps (default ``0..L-1``).
+    ``T_c2o_est=None``: the estimator missed the instance (PROTOCOL.md: a robot without a pose
+    grasps nothing): ``G_gt`` is still found, and every ``G_gt`` grasp is ``"missed"``.
     """
     settings = settings or TrialSettings()
     if library.gripper != gripper.name:
@@ -161,7 +167,7 @@ def evaluate_instance(
         )
     T_w2c = check_transform(T_w2c, name="T_w2c")
     T_w2o_gt = T_w2c @ check_transform(T_c2o_gt, name="T_c2o_gt")
-    T_w2o_est = T_w2c @ check_transform(T_c2o_est, name="T_c2o_est")
+    T_w2o_est = None if T_c2o_est is None else T_w2c @ check_transform(T_c2o_est, name="T_c2o_est")
     ids = (
         np.arange(len(library), dtype=np.int64)
         if library_ids is None
@@ -172,14 +178,20 @@ def evaluate_instance(
     T_w2g_gt = np.matmul(T_w2o_gt, library.T_o2g)
     gt = _run_all(gripper, mesh, T_w2o_gt, T_w2g_gt, library.width_m, settings)
     ok = np.array([r.outcome == "success" for r in gt], dtype=bool)
-    T_w2g_est = np.matmul(T_w2o_est, library.T_o2g[ok])
-    # the physical object stays at its TRUE pose: only the gripper follows the estimate
-    est = _run_all(gripper, mesh, T_w2o_gt, T_w2g_est, library.width_m[ok], settings)
+    if T_w2o_est is None:
+        est: list[TrialResult] = []
+        est_outcomes = ("missed",) * int(ok.sum())
+    else:
+        T_w2g_est = np.matmul(T_w2o_est, library.T_o2g[ok])
+        # the physical object stays at its TRUE pose: only the gripper follows the estimate
+        est = _run_all(gripper, mesh, T_w2o_gt, T_w2g_est, library.width_m[ok], settings)
+        est_outcomes = tuple(r.outcome for r in est)
     return InstanceResult(
         library_ids=ids,
         gt_outcomes=tuple(r.outcome for r in gt),
         gt_results=tuple(gt),
         G_gt=ids[ok],
-        est_outcomes=tuple(r.outcome for r in est),
+        est_outcomes=est_outcomes,
         est_results=tuple(est),
+        detected=T_w2o_est is not None,
     )

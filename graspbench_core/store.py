@@ -68,7 +68,9 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 STORE_FORMAT = "graspbench-results"
-STORE_VERSION = 1
+STORE_VERSION = 2
+"""2: rows carry reason, slip_mm / slip_deg, detected, collision_free, object_mass_kg; stages
+library_on_gt; outcome missed."""
 _META = "store.json"
 _PLAN = "plan.json"
 _FAILURES = "failures.jsonl"
@@ -535,13 +537,28 @@ class ResultsStore:
 
     # -- plan --------------------------------------------------------------------------------
 
-    def write_plan(self, task_ids: Iterable[str]) -> None:
-        """Save the runner's full task list (replacing any earlier plan) for progress reports."""
+    def write_plan(
+        self, task_ids: Iterable[str], *, instances: Sequence[Mapping[str, Any]] = ()
+    ) -> None:
+        """Save the runner's full task list (replacing any earlier plan) for progress reports.
+
+        ``instances``: one record per (condition, estimator) with the GT instance counts of the
+        plan (``n_instances``, ``n_detected``, ``n_missed``, ``missing``), which rows alone
+        cannot tell (a skipped missed instance has none).
+        """
         self._writable()
         ids = sorted(set(task_ids))
         for tid in ids:
             _task_filename(tid)
-        _atomic_write_text(self.root / _PLAN, json.dumps({"tasks": ids}))
+        plan = {"tasks": ids, "instances": [dict(r) for r in instances]}
+        _atomic_write_text(self.root / _PLAN, json.dumps(plan))
+
+    def planned_instances(self) -> list[dict[str, Any]]:
+        """The plan's instance counts per (condition, estimator); [] without a plan."""
+        path = self.root / _PLAN
+        if not path.is_file():
+            return []
+        return list(json.loads(path.read_text(encoding="utf-8")).get("instances", []))
 
     def planned_tasks(self) -> list[str] | None:
         """The saved plan, or None when the runner saved none."""

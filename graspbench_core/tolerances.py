@@ -44,19 +44,20 @@ class Tolerances:
     not hit the triangle they start on (metres; embree works in float32)."""
 
     slip_translation_m: float = 0.02
-    """Trial: the object moved more than this relative to the gripper between the end of closing
-    and the end of the hold (or lost contact) -> ``slipped`` (metres)."""
+    """Trial with ``success_rule="held_still"``: the object moved more than this relative to the
+    gripper between the end of closing and the end of the hold -> ``slipped`` (metres)."""
 
     slip_rotation_deg: float = 20.0
-    """Trial: the object turned more than this relative to the gripper -> ``slipped`` (degrees)."""
+    """Trial with ``success_rule="held_still"``: the object turned more than this relative to the
+    gripper -> ``slipped`` (degrees)."""
 
     min_object_thickness_m: float = 1e-4
     """A physics object thinner than this along its thinnest principal axis is refused as flat
     (V-HACD does not return on a planar mesh; metres)."""
 
     far_from_object_m: float = 0.5
-    """Trial: a grasp whose gripper at the target pose is farther than this from the object is a
-    mistake (wrong frame or units), reported as ``error`` rather than ``no_contact`` (metres)."""
+    """Trial: a gripper at the target pose with no part within this of the object closes on
+    nothing -> ``no_contact`` without simulating the close (metres)."""
 
     explode_speed_m_s: float = 20.0
     """Trial: an object faster than this is a physics blow-up -> ``error`` (m/s)."""

@@ -9,27 +9,34 @@ Phases, in protocol order (``PHASES``):
 
 ``spawn``
     Object at ``T_w2o`` (gravity off: it floats). Gripper open to ``width + open_margin_m``
-    (clamped to its range) at the pre-grasp pose ``T_w2g`` backed off ``approach_distance_m``
+    (``opening="grasp_width"``) or fully (``opening="full"``), clamped to its range, at the
+    pre-grasp pose ``T_w2g`` backed off ``approach_distance_m``
     along its approach axis ``-z_g``. Non-finite or non-rigid inputs -> ``error``.
 ``approach``
     Kinematic swept check: the gripper is placed at poses every ``approach_check_step_m`` from the
     pre-grasp pose to the target and ``getClosestPoints`` measures the penetration; deeper than
-    ``penetration_depth_m`` -> ``collision`` (no stepping: stepping would nudge the floating
-    object). A target farther than ``far_from_object_m`` from the object -> ``error``. The
-    gripper then stands at the target; ``settle_before_close_s`` of simulation follows (the
-    reference also detects collisions during it).
+    ``penetration_depth_m`` -> ``collision``, naming the link and the depth (no stepping:
+    stepping would nudge the floating object). Candidates are not collision-filtered
+    (PROTOCOL.md), so a gripper body inside the object ends here, cheaply. No part of the gripper
+    within ``far_from_object_m`` of the object at the target -> ``no_contact`` at once (an
+    estimate that far off closes on nothing). The gripper then stands at the target;
+    ``settle_before_close_s`` of simulation follows (the reference also detects collisions
+    during it).
 ``close``
     The driver closes under velocity control (the spec's speed and force), followers slaved every
     step, gravity still off, until the fingers stall or ``close_time_s``. Fewer than two fingers
-    within ``contact_distance_m`` of the object -> ``no_contact``. ``settle_after_close_s``.
+    within ``contact_distance_m`` of the object -> ``no_contact`` (the reason says how far the
+    close pushed and turned the object). ``settle_after_close_s``.
 ``lift``
     Gravity on (``gravity_m_s2`` along world z), ``gravity_settle_s``, then the mount lifts the
     gripper ``lift_height_m`` in ``lift_height_m / lift_speed_m_s`` seconds along a smoothstep
     profile (no velocity jumps: fewer chaotic transients).
 ``hold``
-    ``hold_time_s`` at the top. The object lost (fewer than two fingers touching, or its pose in
-    the gripper frame moved more than ``slip_translation_m`` / ``slip_rotation_deg`` since
-    closing) -> ``slipped``, otherwise ``success``.
+    ``hold_time_s`` at the top. The object lost (fewer than two fingers touching it) ->
+    ``slipped``, otherwise ``success``: the paper's "lifts the object against gravity without
+    dropping it" (``success_rule="lifted"``). The object's motion in the hand since closing is
+    returned on every result (``displacement_m``, ``rotation_deg``); ``success_rule="held_still"``
+    also calls it ``slipped`` beyond ``slip_translation_m`` / ``slip_rotation_deg``.
 
 Non-finite states or an object faster than ``explode_speed_m_s`` -> ``error`` at any phase.
 
@@ -119,6 +126,14 @@ class TrialSettings:
     """Spacing of the kinematic collision checks along the approach."""
     open_margin_m: float = 0.01
     """The jaws open to the grasp width plus this margin (clamped to the gripper's range)."""
+    opening: Literal["grasp_width", "full"] = "grasp_width"
+    """How far the jaws open before the approach: ``grasp_width`` (PROTOCOL.md: the grasp width
+    plus ``open_margin_m``) or ``full`` (the gripper's whole range, as the paper's code does)."""
+    success_rule: Literal["lifted", "held_still"] = "lifted"
+    """``lifted`` (the paper: the object is still held by two fingers after the lift and the
+    hold, however much it turned or shifted in the hand; the motion is recorded) or
+    ``held_still`` (also ``slipped`` when it moved more than ``slip_translation_m`` or turned more
+    than ``slip_rotation_deg`` in the hand since closing)."""
     settle_before_close_s: float = 0.1
     close_time_s: float = 2.0
     """Closing time limit (the reference closes this long)."""
@@ -150,11 +165,15 @@ class TrialSettings:
     penetration_depth_m: float = tol.penetration_depth_m
     """Deeper gripper-object penetration on the approach -> ``collision``."""
     far_from_object_m: float = tol.far_from_object_m
-    """A target farther than this from the object -> ``error`` (wrong frame or units)."""
+    """A gripper at the target with no part within this of the object closes on nothing:
+    ``no_contact`` at once, without simulating the close (the paper: "typically caused by a large
+    translation error")."""
     slip_translation_m: float = tol.slip_translation_m
-    """Object moved more than this in the gripper since closing -> ``slipped``."""
+    """``success_rule="held_still"``: object moved more than this in the gripper since closing
+    -> ``slipped``."""
     slip_rotation_deg: float = tol.slip_rotation_deg
-    """Object turned more than this in the gripper since closing -> ``slipped``."""
+    """``success_rule="held_still"``: object turned more than this in the gripper since closing
+    -> ``slipped``."""
     explode_speed_m_s: float = tol.explode_speed_m_s
     """Object faster than this -> ``error`` (physics blow-up)."""
     rest_speed_m_s: float = tol.rest_speed_m_s
@@ -208,10 +227,17 @@ class TrialSettings:
             raise ValueError(
                 f"TrialSettings.object_friction: expected >= 0, got {self.object_friction!r}"
             )
-        if self.protocol not in ("fast", "reference"):
-            raise ValueError(
-                f"TrialSettings.protocol: expected 'fast' or 'reference', got {self.protocol!r}"
-            )
+        for name, allowed in (
+            ("protocol", ("fast", "reference")),
+            ("opening", ("grasp_width", "full")),
+            ("success_rule", ("lifted", "held_still")),
+        ):
+            v = getattr(self, name)
+            if v not in allowed:
+                raise ValueError(
+                    f"TrialSettings.{name}: expected one of {', '.join(map(repr, allowed))}, "
+                    f"got {v!r}"
+                )
 
     @property
     def physics(self) -> PhysicsParams:
@@ -412,6 +438,8 @@ class _Run:
         self.record = record
         self.rec_every = max(1, round(1.0 / (settings.record_rate_hz * settings.time_step_s)))
         self.rec: list[tuple[float, str, NDArray, NDArray, NDArray]] = []
+        self.pose_w2o_spawn: PosQuat = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+        """Object pose in the world at the spawn (position, xyzw quaternion)."""
         self.pose_g2o_closed: PosQuat | None = None
         """Object pose in the TCP frame at the end of closing (position, xyzw quaternion)."""
         self.n_fingers = 0
@@ -464,10 +492,13 @@ class _Run:
     # ---- checks --------------------------------------------------------------------------
     # The checks run every few steps, so they work on (position, quaternion) tuples of plain
     # floats (transforms.compose_pq): small numpy arrays cost more than a step without contact.
-    def penetration_m(self) -> float:
-        """Deepest gripper-object penetration now (0 when apart)."""
+    def deepest_penetration(self) -> tuple[float, int]:
+        """Deepest gripper-object penetration now (m, 0 when apart) and the gripper link there."""
         pts = pb.getClosestPoints(self.g.body, self.w.object, 0.0, physicsClientId=self.c)
-        return max([-p[8] for p in pts], default=0.0)
+        if not pts:
+            return 0.0, -1
+        deepest = min(pts, key=lambda p: p[8])
+        return max(-deepest[8], 0.0), deepest[3]
 
     def _pose_g2o(self) -> PosQuat:
         """Object frame in the TCP frame now: ``T_g2o`` as (position, xyzw quaternion)."""
@@ -510,17 +541,61 @@ class _Run:
         return math.dist(p, p0), math.degrees(angle_rad)
 
     def lost(self) -> str:
-        """Why the object is lost ('' while held)."""
+        """Why the object is lost ('' while held): fewer than two fingers touch it, or (with
+        ``success_rule="held_still"``) it moved or turned in the hand beyond the limits."""
         n = len(self.touching())
         self.n_fingers = n
         d, r = self.drift()
+        moved = f"it moved {d * 1000:.0f} mm and turned {r:.0f} deg in the hand since closing"
         if n < 2:
-            return f"object lost: {n} finger(s) touching after the lift"
-        if d > self.s.slip_translation_m:
-            return f"object slipped {d * 1000:.1f} mm in the gripper"
-        if r > self.s.slip_rotation_deg:
-            return f"object turned {r:.1f} deg in the gripper"
+            return f"object dropped during the {self.phase}: {_fingers(n)} touch it; {moved}"
+        if self.s.success_rule == "held_still":
+            if d > self.s.slip_translation_m:
+                return (
+                    f"object slipped {d * 1000:.1f} mm in the hand since closing (held-still "
+                    f"limit {self.s.slip_translation_m * 1000:.0f} mm); it turned {r:.0f} deg"
+                )
+            if r > self.s.slip_rotation_deg:
+                return (
+                    f"object turned {r:.1f} deg in the hand since closing (held-still limit "
+                    f"{self.s.slip_rotation_deg:.0f} deg); it moved {d * 1000:.0f} mm"
+                )
         return ""
+
+    def held(self, how: str) -> str:
+        """The success reason, with the in-hand motion since closing."""
+        d, r = self.drift()
+        return (
+            f"object {how}; {_fingers(self.n_fingers)} hold it; it moved {d * 1000:.1f} mm and "
+            f"turned {r:.1f} deg in the hand since closing"
+        )
+
+    def world_motion(self) -> tuple[float, float]:
+        """Translation (m) and rotation (deg) of the object in the world since the spawn."""
+        p0, q0 = self.pose_w2o_spawn
+        p, q = pb.getBasePositionAndOrientation(self.w.object, physicsClientId=self.c)
+        _, (x, y, z, w) = compose_pq(invert_pq((p0, q0)), (p, q))
+        angle_rad = 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
+        return math.dist(p, p0), math.degrees(angle_rad)
+
+    def link_name(self, link: int) -> str:
+        """What a gripper link is, for reasons: ``finger 1 (link name)``, ``palm (name)``."""
+        c = self.c
+        if link < 0:
+            name = pb.getBodyInfo(self.g.body, physicsClientId=c)[0].decode()
+        else:
+            name = pb.getJointInfo(self.g.body, link, physicsClientId=c)[12].decode()
+        finger = self.g.link_to_finger.get(link)
+        return f"finger {finger + 1} ({name})" if finger is not None else f"palm ({name})"
+
+    def no_contact(self) -> _TrialEnd:
+        """``no_contact`` after closing, with how the close moved the object."""
+        d, r = self.world_motion()
+        return _TrialEnd(
+            "no_contact",
+            f"object pushed {d * 1000:.0f} mm and turned {r:.0f} deg while closing; "
+            f"{_fingers(self.n_fingers)} touch it",
+        )
 
     # ---- phases --------------------------------------------------------------------------
     def run(self, T_w2o: NDArray, T_w2g: NDArray, width_m: float) -> None:
@@ -529,7 +604,9 @@ class _Run:
         # spawn
         w.reset()
         w.set_object_pose(T_w2o)
-        open_w = float(np.clip(width_m + s.open_margin_m, 0.0, spec.model_max_width_m))
+        self.pose_w2o_spawn = pb.getBasePositionAndOrientation(w.object, physicsClientId=self.c)
+        want = spec.model_max_width_m if s.opening == "full" else width_m + s.open_margin_m
+        open_w = float(np.clip(want, 0.0, spec.model_max_width_m))
         q_open = g.reset_width(open_w)
         g.hold_driver(q_open)
         T_pre = _translate_along(T_w2g, 2, -s.approach_distance_m)
@@ -542,20 +619,23 @@ class _Run:
         n = max(2, math.ceil(s.approach_distance_m / s.approach_check_step_m) + 1)
         for d in np.linspace(-s.approach_distance_m, 0.0, n):
             g.set_tcp_pose(_translate_along(T_w2g, 2, float(d)))
-            depth = self.penetration_m()
+            depth, link = self.deepest_penetration()
             if depth > s.penetration_depth_m:
                 g.set_tcp_pose(T_w2g)
+                where = f"{-d * 1000:.0f} mm before the target" if d < 0 else "at the target"
                 raise _TrialEnd(
                     "collision",
-                    f"gripper penetrates the object {depth * 1000:.1f} mm at "
-                    f"{-d * 1000:.0f} mm before the target",
+                    f"{self.link_name(link)} inside the object by {depth * 1000:.1f} mm, {where}",
                 )
         near = pb.getClosestPoints(g.body, w.object, s.far_from_object_m, physicsClientId=self.c)
         if not near:
+            # the estimate is so far off that the fingers close on nothing (no simulation needed:
+            # gravity is off, nothing can bring the object into the hand)
+            tcp_m = float(np.linalg.norm(T_w2g[:3, 3] - T_w2o[:3, 3]))
             raise _TrialEnd(
-                "error",
-                f"the gripper at the target is more than {s.far_from_object_m} m from the "
-                "object (wrong frame or units?)",
+                "no_contact",
+                f"the gripper at the target is {tcp_m:.2f} m from the object (no part of it "
+                f"within {s.far_from_object_m:g} m): the fingers close on nothing",
             )
         g.set_tcp_pose(T_w2g)
         g.move_mount(T_w2g, max_force_n=MOUNT_FORCE_N)
@@ -563,8 +643,14 @@ class _Run:
         if not self.fast or touching:
             for _ in range(s.steps(s.settle_before_close_s)):
                 self.step()
-                if not self.fast and self.penetration_m() > s.penetration_depth_m:
-                    raise _TrialEnd("collision", "gripper penetrates the object at the target")
+                if not self.fast:
+                    depth, link = self.deepest_penetration()
+                    if depth > s.penetration_depth_m:
+                        raise _TrialEnd(
+                            "collision",
+                            f"{self.link_name(link)} inside the object by {depth * 1000:.1f} mm "
+                            "at the target, before closing",
+                        )
         # close
         self.set_phase("close")
         g.drive_close()
@@ -592,16 +678,12 @@ class _Run:
                     break
         self.n_fingers = len(self.touching())
         if self.n_fingers < 2:
-            raise _TrialEnd(
-                "no_contact", f"{self.n_fingers} finger(s) touch the object after closing"
-            )
+            raise self.no_contact()
         if not closed_at_rest:  # fast: an object already resting in the hand needs no settle
             self._settle(s.settle_after_close_s)
         self.n_fingers = len(self.touching())
         if self.n_fingers < 2:
-            raise _TrialEnd(
-                "no_contact", f"{self.n_fingers} finger(s) touch the object after closing"
-            )
+            raise self.no_contact()
         self.pose_g2o_closed = self._pose_g2o()
         # lift
         self.set_phase("lift")
@@ -624,7 +706,7 @@ class _Run:
                 why = self.lost()
                 if why:
                     raise _TrialEnd("slipped", why)
-                raise _TrialEnd("success", "object at rest in the hand during the lift")
+                raise _TrialEnd("success", self.held("at rest in the hand early in the lift"))
         # hold
         self.set_phase("hold")
         tracker = []
@@ -636,7 +718,7 @@ class _Run:
         why = self.lost()
         if why:
             raise _TrialEnd("slipped", why)
-        raise _TrialEnd("success", "object held through the lift and the hold")
+        raise _TrialEnd("success", self.held("held through the lift and the hold"))
 
     def _maybe_lost(self, i: int) -> None:
         if self.fast and i % self.s.lost_check_every_steps == 0:
@@ -676,6 +758,10 @@ class _Run:
             T_w2o=np.stack(To),
             joint_names=names,
         )
+
+
+def _fingers(n: int) -> str:
+    return f"{n} finger{'' if n == 1 else 's'}"
 
 
 def _error(reason: str, t0: float, protocol: str) -> TrialResult:

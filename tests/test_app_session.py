@@ -195,9 +195,20 @@ def test_what_if_moves_the_red_object_and_updates_errors(data, pool) -> None:
         s.client.server.stop()
 
 
+def _select_a_grasp_that_closes(s: ClientSession) -> None:
+    """Select a candidate whose trial gets past the approach (unfiltered candidates often end
+    there as collisions, with a one-frame replay)."""
+    for k in range(len(s.resolved.grasps)):
+        s.select(grasp=k, execute_at="gt")
+        if _direct(s).n_steps >= 50:  # a replay of >= 0.2 s simulated
+            return
+    pytest.fail("no candidate of the selection gets past the approach")
+
+
 def test_leaving_mid_replay_frees_the_work(data, pool) -> None:
     s = _session(data, pool)
     try:
+        _select_a_grasp_that_closes(s)
         s.player.speed = 0.05  # a long replay
         job = s.run_trial()
         assert job.done.wait(20)

@@ -127,7 +127,7 @@ def test_palm_box_points_are_outside_a_watertight_mesh(spec_of, ycb_mesh):
     mesh = ycb_mesh(2)  # cracker box, watertight
     assert mesh.is_watertight
     spec = spec_of("franka")
-    gs = sample_antipodal_grasps(mesh, spec, n_candidates=400, seed=1)
+    gs = sample_antipodal_grasps(mesh, spec, n_candidates=400, seed=1, collision_free=True)
     p = gs.params
     assert p["palm_depth_m"] == spec.palm_depth_m == 0.045
     assert (p["palm_half_x_m"], p["palm_half_y_m"]) == (spec.palm_half_x_m, spec.palm_half_y_m)
@@ -509,7 +509,7 @@ def _penetrating_share(spec: GripperSpec, mesh: trimesh.Trimesh, gs: GraspSet) -
 def test_kept_candidates_rarely_penetrate_the_open_real_gripper(gripper, spec_of, ycb_mesh):
     """The cheap pre-filter against the real model: open to width + 1 cm at the grasp pose."""
     spec, mesh = spec_of(gripper), ycb_mesh(5)
-    gs = sample_antipodal_grasps(mesh, spec, n_candidates=100, seed=2)
+    gs = sample_antipodal_grasps(mesh, spec, n_candidates=100, seed=2, collision_free=True)
     # measured 0-1% on this bottle; without the palm box / pad rods it was 5-22%
     assert _penetrating_share(spec, mesh, gs) <= 0.05
 
@@ -523,7 +523,7 @@ def test_kept_candidates_rarely_penetrate_the_open_approximate_gripper(
     """The generated model is built from the spec's palm / finger numbers the sampler uses."""
     spec, mesh = embedded_spec_of(gripper), ycb_mesh(5)
     assert spec.model_source == "approximate"
-    gs = sample_antipodal_grasps(mesh, spec, n_candidates=100, seed=2)
+    gs = sample_antipodal_grasps(mesh, spec, n_candidates=100, seed=2, collision_free=True)
     assert (gs.gripper_model_source, gs.gripper_urdf_hash) == ("approximate", spec.urdf_hash)
     # measured 0-2% (seeds 2, 5); 59-84% while the generated palm face sat 4 cm behind the TCP
     assert _penetrating_share(spec, mesh, gs) <= 0.05

@@ -98,7 +98,7 @@ def test_tcp_inside_the_object_is_collision(grippers_dir):
     wide = trimesh.creation.box(extents=[2.0 * spec.max_width_m, 0.05, 0.08])
     r = run_trial(spec, wide, np.eye(4), _top_grasp(), spec.max_width_m)
     assert (r.outcome, r.phase, r.n_steps) == ("collision", "approach", 0)
-    assert "penetrates" in r.reason
+    assert "inside the object by" in r.reason and "mm before the target" in r.reason
     # the TCP pushed 10 cm down through a graspable box: the palm ends inside it
     r = run_trial(spec, _box_for(spec), np.eye(4), _top_grasp((0.0, 0.0, -0.10)), 0.047)
     assert (r.outcome, r.phase, r.n_steps) == ("collision", "approach", 0)
@@ -232,8 +232,9 @@ def test_bad_inputs_give_error_with_reason(grippers_dir):
     shear[0, 1] = 0.3
     r = run_trial(spec, box, np.eye(4), shear, 0.047)
     assert r.outcome == "error" and "orthonormal" in r.reason
+    # an estimate 5 m off is not an error: the fingers close on nothing (PROTOCOL.md)
     r = run_trial(spec, box, np.eye(4), _top_grasp((5.0, 0.0, 0.0)), 0.047)
-    assert r.outcome == "error" and "m from the object" in r.reason
+    assert r.outcome == "no_contact" and "5.00 m from the object" in r.reason
     r = run_trial(spec, box, np.eye(4), _top_grasp(), float("nan"))
     assert r.outcome == "error" and "width_m" in r.reason
     with pytest.raises(ValueError, match="object_friction"):
@@ -270,13 +271,16 @@ def tuna_can(ycbv_dir):
 
 def test_build_library_and_evaluate_instance_on_real_mesh(tuna_can, grippers_dir):
     spec = get_gripper("franka", grippers_dir=grippers_dir)
-    grasps = sample_antipodal_grasps(tuna_can, spec, n_candidates=8, seed=3, mesh_units="m")
-    # one candidate is moved 5 m away: the batch reports an error for it and goes on
+    grasps = sample_antipodal_grasps(
+        tuna_can, spec, n_candidates=8, seed=3, mesh_units="m", collision_free=True
+    )
+    # one candidate is moved 5 m away: no_contact (not an error), and the batch goes on
     T = np.array(grasps.T_o2g)
     T[0, :3, 3] += [5.0, 0.0, 0.0]
     grasps = replace(grasps, T_o2g=T)
     lib = build_library(tuna_can, spec, grasps)
-    assert len(lib.outcomes) == len(grasps) and lib.outcomes[0] == "error"
+    assert len(lib.outcomes) == len(grasps) and lib.outcomes[0] == "no_contact"
+    assert "close on nothing" in lib.results[0].reason
     assert set(lib.outcomes) <= {"success", "slipped", "no_contact", "collision", "error"}
     ok = [i for i, o in enumerate(lib.outcomes) if o == "success"]
     assert lib.library_ids.tolist() == ok and len(ok) >= 3
@@ -364,7 +368,8 @@ def test_a_trial_does_not_depend_on_the_trials_before_it(name, n, ids, ycbv_dir,
 
     mug = load_object_mesh(ycbv_dir / "models" / "obj_000014.ply")
     spec = get_gripper(name, grippers_dir=grippers_dir)
-    grasps = sample_antipodal_grasps(mug, spec, n_candidates=n, seed=0)
+    # the collision-free set these ids were chosen in (unfiltered, most would end at the approach)
+    grasps = sample_antipodal_grasps(mug, spec, n_candidates=n, seed=0, collision_free=True)
 
     def key(k: int) -> tuple:
         r = run_trial(spec, mug, np.eye(4), grasps.T_o2g[k], grasps.width_m[k])

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 
 from . import (
     app_cmd,
+    compare_cmd,
     data_cmd,
     pose_errors_cmd,
     report_cmd,
@@ -29,6 +30,7 @@ SUBCOMMANDS = [
     run_cmd,
     report_cmd,
     status_cmd,
+    compare_cmd,
     data_cmd,
 ]
 

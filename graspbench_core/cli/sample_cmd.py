@@ -33,6 +33,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--rotations", type=int, default=8, help="approach directions per contact pair (8)"
     )
+    p.add_argument(
+        "--collision-free",
+        action="store_true",
+        help=(
+            "drop candidates whose palm or fingers are inside the object (default: keep them, as "
+            "the paper does; the trial ends them as collision)"
+        ),
+    )
     add_grippers_argument(p)
     p.add_argument("--out", required=True, type=Path, help="output grasp set (.npz)")
     p.set_defaults(func=run)
@@ -62,13 +70,15 @@ def run(args: argparse.Namespace) -> int:
         mu=args.mu,
         n_rotations=args.rotations,
         mesh_source=str(args.mesh),
+        collision_free=args.collision_free,
     )
     dt = time.perf_counter() - t0
     out = save_grasps(grasps, args.out)
     c = grasps.counts
     print(
         f"{args.mesh} / {grasps.gripper}: kept {c['kept']} of {args.n_candidates} requested "
-        f"candidates in {dt:.2f} s (seed {args.seed}, mu {args.mu}, model {spec.model_source})"
+        f"candidates in {dt:.2f} s (seed {args.seed}, mu {args.mu}, model {spec.model_source}, "
+        f"{'collision-free' if args.collision_free else 'not collision-filtered'})"
     )
     print(f"  surface points sampled: {c['surface_points']}")
     print(f"    rejected {PAIR_REJECT_REASONS[0]}: {c[PAIR_REJECT_REASONS[0]]}")

@@ -70,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
             if left > 0:
                 line += f"; {left:,} tasks left, ETA {left / rate / 60:.0f} min at this rate"
         print(line)
+    _print_s_est(store)
     if failures:
         print()
         print(
@@ -79,3 +80,46 @@ def run(args: argparse.Namespace) -> int:
         for f in latest:
             print(f"  {f.task_id}  ({f.attempts} attempt(s), {f.time_utc}): {f.error}")
     return 0
+
+
+def _print_s_est(store) -> None:
+    """Per estimator: instances, detected, missed, empty G_gt, and S_est with its interval."""
+    from ..figures import s_est_table
+    from ..statistics import instance_count_table, s_est_ci_table
+
+    rows = store.read(where={"stage": ["gt", "est"]}, categorical=False)
+    if rows.empty and not store.planned_instances():
+        return
+    s_est = s_est_table(rows)
+    counts = instance_count_table(s_est, store.planned_instances())
+    if counts.empty:
+        return
+    per_gripper = s_est_ci_table(s_est, by=("estimator", "condition", "gripper"))
+    overall = s_est_ci_table(s_est, by=("estimator", "condition"))
+    ci = {tuple(r[:3]): r for r in per_gripper.itertuples(index=False)}
+    ci |= {(r[0], r[1], "all"): r for r in overall.itertuples(index=False)}
+    print()
+    print("S_est per estimator (mean over instances and grippers; 95 % bootstrap interval over")
+    print("instances; missed instances count as 0 under missing=fail, empty G_gt is left out):")
+    head = f"{'estimator':<14}{'condition':<14}{'gripper':<16}{'instances':>10}{'detected':>10}"
+    print(head + f"{'missed':>14}{'empty G_gt':>12}{'in S_est':>10}  S_est [95 % CI]")
+    for (est, cond), grp in counts.groupby(["estimator", "condition"], sort=True):
+        first = next(grp.itertuples(index=False))
+        for r in grp.itertuples(index=False):
+            print(_s_est_line(r, ci.get((est, cond, r.gripper))))
+        if len(grp) > 1:
+            total = first._replace(  # the instance counts are per gripper; the pairs add up
+                gripper="all",
+                n_empty_G_gt=int(grp["n_empty_G_gt"].sum()),
+                n_in_s_est=int(grp["n_in_s_est"].sum()),
+            )
+            print(_s_est_line(total, ci.get((est, cond, "all"))))
+
+
+def _s_est_line(r, ci) -> str:
+    missed = f"{r.n_missed} ({r.missing})"
+    value = "-" if ci is None else f"{ci.mean_s_est:.2f} [{ci.ci_low:.2f}, {ci.ci_high:.2f}]"
+    return (
+        f"{r.estimator:<14}{r.condition:<14}{r.gripper:<16}{r.n_instances:>10}{r.n_detected:>10}"
+        f"{missed:>14}{r.n_empty_G_gt:>12}{r.n_in_s_est:>10}  {value}"
+    )
