@@ -7,11 +7,18 @@ also writes as CSV, so the numbers live in one place.
 
 Metrics (PROTOCOL.md):
 
-- ``S_gen`` per (mesh source, gripper, object) = library successes / library candidates.
+- ``S_gen`` per (mesh source, gripper, object) = library successes / library candidates; an
+  (object, gripper) whose sampler found no candidate has ``S_gen = 0`` (``no_candidates``).
+  For a reconstruction also the second reading: its candidates executed on the GT object
+  (``stage="library_on_gt"``).
 - ``S_est`` per (instance, gripper, estimator, condition) = number of grasps that succeed at the
   estimated pose **among those that succeeded at the true pose** / number that succeeded at the true
-  pose, linked per grasp by ``grasp_id``. Undefined (NaN) when no grasp succeeded at the true pose.
-- Outcome breakdown = share of each outcome among the trials of a group.
+  pose, linked per grasp by ``grasp_id``. Undefined (NaN) when no grasp succeeded at the true pose;
+  0 for an instance the estimator missed (its est rows say ``missed``).
+- Means of ``S_est`` are over instances, with bootstrap intervals that resample instances
+  (:mod:`graspbench_core.statistics`); correlations use one point per (instance, estimator).
+- Outcome breakdown (:data:`OUTCOME_SHARE_DEFINITION`) = share of each outcome among the trials of
+  a group, pooled over trials.
 """
 
 from __future__ import annotations
@@ -28,6 +35,13 @@ from scipy import stats
 
 from .grippers import GRIPPER_NAMES, gripper_facts
 from .results_schema import CONDITIONS, OUTCOMES, POSE_ERROR_COLUMNS
+from .statistics import (
+    instance_correlation_table,
+    instance_count_table,
+    instance_s_est,
+    paired_comparison,
+    s_est_ci_table,
+)
 
 __all__ = [
     "INSTANCE_KEYS",
@@ -37,8 +51,10 @@ __all__ = [
     "all_figures",
     "best_gripper_figure",
     "best_gripper_table",
+    "candidate_sets",
     "compounded_error_figure",
     "compounded_error_table",
+    "estimator_comparison_table",
     "estimator_outcome_figure",
     "grasp_transitions",
     "gripper_labels",
@@ -58,6 +74,13 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+OUTCOME_SHARE_DEFINITION = (
+    "Outcome shares are pooled over trials: the share of an outcome is the number of trials of a "
+    "group that ended in it divided by the group's trials (every candidate, or every grasp run "
+    "at the true or estimated pose, weighs the same). S_est is a mean over instances instead."
+)
+"""The one definition of an outcome share, used by every breakdown and written in the report."""
 
 OUTCOME_COLORS: dict[str, str] = {
     "success": "#2ca02c",
@@ -196,31 +219,85 @@ def outcome_table(df: pd.DataFrame, *, by: Sequence[str]) -> pd.DataFrame:
     return _plain(out)
 
 
-def s_gen_table(df: pd.DataFrame) -> pd.DataFrame:
+NoCandidates = Sequence[tuple[str, str, int]]
+"""``(mesh_source, gripper, obj_id)`` pairs whose sampler found no candidate
+(:meth:`graspbench_core.store.ResultsStore.libraries_without_candidates`)."""
+
+
+def s_gen_table(
+    df: pd.DataFrame, *, no_candidates: NoCandidates = (), executed_on: str = "same mesh"
+) -> pd.DataFrame:
     """``S_gen`` per (mesh_source, gripper, obj_id) from the library rows.
 
-    Columns: ``mesh_source, gripper, obj_id, n_candidates, n_success, s_gen`` and the outcome
-    counts ``n_<outcome>``.
+    ``executed_on="gt object"`` reads the ``library_on_gt`` rows instead: a reconstruction's
+    candidates executed on the GT object (the GT mesh's own rows stand for itself there, where
+    both readings are the same trials). ``no_candidates`` pairs get a row with
+    ``n_candidates = 0`` and ``s_gen = 0``. Columns: ``mesh_source, gripper, obj_id,
+    n_candidates, n_success, s_gen``, the outcome counts ``n_<outcome>`` and ``executed_on``.
     """
-    out = outcome_table(_rows(df, "library"), by=["mesh_source", "gripper", "obj_id"])
+    if executed_on == "same mesh":
+        lib = _rows(df, "library")
+    elif executed_on == "gt object":
+        lib = pd.concat(
+            [_rows(df, "library_on_gt"), _rows(df, "library")[lambda d: d["mesh_source"] == "gt"]]
+        )
+    else:
+        raise ValueError(f"executed_on: expected 'same mesh' or 'gt object', got {executed_on!r}")
+    out = outcome_table(lib, by=["mesh_source", "gripper", "obj_id"])
     out = out.rename(columns={"n_trials": "n_candidates"})
-    out["s_gen"] = out["n_success"] / out["n_candidates"]
+    keys = ["mesh_source", "gripper", "obj_id"]
+    have = set(map(tuple, out[keys].astype(object).to_numpy().tolist()))
+    empty = [k for k in dict.fromkeys(map(tuple, no_candidates)) if k not in have]
+    if empty:
+        zeros = pd.DataFrame(empty, columns=keys)
+        for c in out.columns:
+            if c not in keys:
+                zeros[c] = 0
+        out = pd.concat([out, zeros], ignore_index=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s_gen = out["n_success"].to_numpy(float) / out["n_candidates"].to_numpy(float)
+    out["s_gen"] = np.where(out["n_candidates"].to_numpy() > 0, s_gen, 0.0)
+    out["executed_on"] = executed_on
     keep = ["mesh_source", "gripper", "obj_id", "n_candidates", "n_success", "s_gen"]
     keep += [f"n_{o}" for o in OUTCOMES if o != "success"]
-    return out[keep]
+    out = out.sort_values(keys, kind="stable").reset_index(drop=True)
+    return out[[*keep, "executed_on"]]
 
 
-def mean_s_gen_table(df: pd.DataFrame, *, mesh_source: str = "gt") -> pd.DataFrame:
+def candidate_sets(df: pd.DataFrame) -> str:
+    """Which candidates the library rows used, for figure titles: ``"paper's candidates (not
+    collision-filtered)"``, ``"collision-free candidates"`` or ``"mixed candidate sets"``."""
+    lib = _rows(df, "library")
+    if lib.empty or "collision_free" not in lib.columns:
+        return "candidates"
+    kinds = set(lib["collision_free"].astype(bool))
+    if kinds == {False}:
+        return "paper's candidates (not collision-filtered)"
+    if kinds == {True}:
+        return "collision-free candidates"
+    return "mixed candidate sets (collision-free and not)"
+
+
+def mean_s_gen_table(
+    df: pd.DataFrame, *, mesh_source: str = "gt", no_candidates: NoCandidates = ()
+) -> pd.DataFrame:
     """Mean (and std) over objects of ``S_gen`` per gripper, on ``mesh_source``'s meshes.
 
-    Columns: ``gripper, n_objects, mean_s_gen, std_s_gen, max_width_mm`` (the gripper's maximum
-    jaw opening from :func:`~graspbench_core.grippers.gripper_facts`, NaN for unknown names).
+    Columns: ``gripper, n_objects, n_no_candidates`` (objects on which the sampler found no
+    candidate: ``S_gen = 0`` in the mean), ``mean_s_gen, std_s_gen, max_width_mm`` (the
+    gripper's maximum jaw opening from :func:`~graspbench_core.grippers.gripper_facts`, NaN for
+    unknown names).
     """
-    sg = s_gen_table(df)
-    sg = sg[sg["mesh_source"] == mesh_source]
+    sg = s_gen_table(df, no_candidates=no_candidates)
+    sg = sg[sg["mesh_source"] == mesh_source].assign(empty=lambda d: d["n_candidates"] == 0)
     out = (
-        sg.groupby("gripper")["s_gen"]
-        .agg(n_objects="count", mean_s_gen="mean", std_s_gen=lambda s: s.std(ddof=0))
+        sg.groupby("gripper")
+        .agg(
+            n_objects=("s_gen", "count"),
+            n_no_candidates=("empty", "sum"),
+            mean_s_gen=("s_gen", "mean"),
+            std_s_gen=("s_gen", lambda s: s.std(ddof=0)),
+        )
         .reset_index()
     )
     out["max_width_mm"] = [_max_width_mm(g) for g in out["gripper"]]
@@ -228,14 +305,16 @@ def mean_s_gen_table(df: pd.DataFrame, *, mesh_source: str = "gt") -> pd.DataFra
     return out.set_index("gripper").loc[order].reset_index()
 
 
-def best_gripper_table(df: pd.DataFrame, *, mesh_source: str = "gt") -> pd.DataFrame:
+def best_gripper_table(
+    df: pd.DataFrame, *, mesh_source: str = "gt", no_candidates: NoCandidates = ()
+) -> pd.DataFrame:
     """How many objects each gripper grasps best (highest ``S_gen``) on ``mesh_source``'s meshes.
 
     An object whose best ``S_gen`` is shared by ``k`` grippers adds ``1/k`` to each, so
     ``n_best`` sums to the number of objects. Columns: ``gripper, n_best, objects`` (the ids, space
     separated). Every gripper with library rows is listed, also with ``n_best = 0``.
     """
-    sg = s_gen_table(df)
+    sg = s_gen_table(df, no_candidates=no_candidates)
     sg = sg[sg["mesh_source"] == mesh_source]
     grippers = _order_grippers(list(sg["gripper"].unique()))
     if sg.empty:
@@ -253,21 +332,36 @@ def best_gripper_table(df: pd.DataFrame, *, mesh_source: str = "gt") -> pd.DataF
     return agg.rename_axis("gripper").reset_index()
 
 
-def mesh_source_s_gen_table(df: pd.DataFrame) -> pd.DataFrame:
-    """Mean ``S_gen`` over objects per (mesh_source, gripper), plus an all-gripper row per source.
+def mesh_source_s_gen_table(df: pd.DataFrame, *, no_candidates: NoCandidates = ()) -> pd.DataFrame:
+    """Mean ``S_gen`` over objects per (mesh_source, gripper), plus an all-gripper row per source,
+    in both readings of PROTOCOL.md: ``executed_on == "same mesh"`` (the candidates simulated on
+    the mesh they were planned on) and ``"gt object"`` (a reconstruction's candidates executed on
+    the GT object; for the GT mesh both readings are the same trials).
 
-    Columns: ``mesh_source, gripper, n_objects, mean_s_gen, std_s_gen``; ``gripper == "all"``
-    averages every (gripper, object) pair of that mesh source.
+    Columns: ``executed_on, mesh_source, gripper, n_objects, mean_s_gen, std_s_gen``;
+    ``gripper == "all"`` averages every (gripper, object) pair of that mesh source.
     """
-    sg = s_gen_table(df)
     agg = {"n_objects": "count", "mean_s_gen": "mean", "std_s_gen": lambda s: s.std(ddof=0)}
-    per = sg.groupby(["mesh_source", "gripper"])["s_gen"].agg(**agg).reset_index()
-    pooled = sg.groupby("mesh_source")["s_gen"].agg(**agg).reset_index()
-    pooled.insert(1, "gripper", "all")
-    out = pd.concat([per, pooled], ignore_index=True)
+    parts = []
+    readings = ["same mesh"] + (["gt object"] if (df["stage"] == "library_on_gt").any() else [])
+    for reading in readings:
+        sg = s_gen_table(df, no_candidates=no_candidates, executed_on=reading)
+        per = sg.groupby(["mesh_source", "gripper"])["s_gen"].agg(**agg).reset_index()
+        pooled = sg.groupby("mesh_source")["s_gen"].agg(**agg).reset_index()
+        pooled.insert(1, "gripper", "all")
+        part = pd.concat([per, pooled], ignore_index=True)
+        part.insert(0, "executed_on", reading)
+        parts.append(part)
+    out = pd.concat(parts, ignore_index=True)
+    if out.empty:
+        return out
     rank_m = {m: i for i, m in enumerate(_order_mesh_sources(list(out["mesh_source"].unique())))}
-    rank_g = {g: i for i, g in enumerate([*_order_grippers(list(per["gripper"].unique())), "all"])}
-    order = np.lexsort([out["gripper"].map(rank_g), out["mesh_source"].map(rank_m)])
+    grippers = [g for g in out["gripper"].unique() if g != "all"]
+    rank_g = {g: i for i, g in enumerate([*_order_grippers(grippers), "all"])}
+    rank_e = {"same mesh": 0, "gt object": 1}
+    order = np.lexsort(
+        [out["gripper"].map(rank_g), out["mesh_source"].map(rank_m), out["executed_on"].map(rank_e)]
+    )
     return out.iloc[order].reset_index(drop=True)
 
 
@@ -404,9 +498,12 @@ def _stacked_outcomes(fig: go.Figure, table: pd.DataFrame, x: list, **subplot: i
 
 
 def _gripper_s_gen(
-    sg: pd.DataFrame, mesh_source: str, labels: GripperLabels | None = None
+    sg: pd.DataFrame,
+    mesh_source: str,
+    labels: GripperLabels | None = None,
+    candidates: str = "candidates",
 ) -> go.Figure:
-    title = f"S_gen per object and gripper ({mesh_source} meshes)"
+    title = f"S_gen per object and gripper ({mesh_source} meshes, {candidates})"
     sg = sg[sg["mesh_source"] == mesh_source]
     if sg.empty:
         return _empty_figure(title, f"no library rows for mesh source {mesh_source!r}")
@@ -421,7 +518,14 @@ def _gripper_s_gen(
             zmax=1,
             colorscale="Viridis",
             colorbar_title="S_gen",
-            text=np.round(grid.to_numpy(), 2),
+            text=np.where(
+                sg.pivot(index="obj_id", columns="gripper", values="n_candidates")[
+                    grid.columns
+                ].to_numpy()
+                == 0,
+                "0 (no cand.)",
+                np.vectorize(lambda v: f"{v:.2f}")(grid.to_numpy()),
+            ),
             texttemplate="%{text}",
             hovertemplate="%{y}, %{x}: S_gen %{z:.3f}<extra></extra>",
         )
@@ -433,7 +537,7 @@ def _gripper_s_gen(
 
 def gripper_s_gen_figure(df: pd.DataFrame, *, mesh_source: str = "gt") -> go.Figure:
     """Heatmap of ``S_gen`` per object (rows) and gripper (columns) for one mesh source."""
-    return _gripper_s_gen(s_gen_table(df), mesh_source, gripper_labels(df))
+    return _gripper_s_gen(s_gen_table(df), mesh_source, gripper_labels(df), candidate_sets(df))
 
 
 def _best_gripper(best: pd.DataFrame, labels: GripperLabels | None = None) -> go.Figure:
@@ -458,8 +562,15 @@ def best_gripper_figure(df: pd.DataFrame, *, mesh_source: str = "gt") -> go.Figu
     return _best_gripper(best_gripper_table(df, mesh_source=mesh_source), gripper_labels(df))
 
 
-def _mean_s_gen(mean: pd.DataFrame, labels: GripperLabels | None = None) -> go.Figure:
-    title = "Mean S_gen per gripper over objects (gt meshes, error bar: std)"
+def _mean_s_gen(
+    mean: pd.DataFrame, labels: GripperLabels | None = None, candidates: str = "candidates"
+) -> go.Figure:
+    title = f"Mean S_gen per gripper over objects (gt meshes, {candidates}; error bar: std)"
+    n_empty = int(mean["n_no_candidates"].sum()) if "n_no_candidates" in mean else 0
+    if n_empty:
+        title += (
+            f"<br><sup>{n_empty} (object, gripper) pair(s) without any candidate count as 0</sup>"
+        )
     if mean.empty:
         return _empty_figure(title, "no library rows on gt meshes")
     fig = go.Figure(
@@ -478,11 +589,18 @@ def _mean_s_gen(mean: pd.DataFrame, labels: GripperLabels | None = None) -> go.F
 
 def mean_s_gen_figure(df: pd.DataFrame, *, mesh_source: str = "gt") -> go.Figure:
     """Bar chart of the mean ``S_gen`` per gripper (error bars: std over objects)."""
-    return _mean_s_gen(mean_s_gen_table(df, mesh_source=mesh_source), gripper_labels(df))
+    return _mean_s_gen(
+        mean_s_gen_table(df, mesh_source=mesh_source), gripper_labels(df), candidate_sets(df)
+    )
 
 
-def _gripper_outcomes(table: pd.DataFrame, labels: GripperLabels | None = None) -> go.Figure:
-    title = "Library outcomes per gripper (gt meshes), annotated with the maximum jaw opening"
+def _gripper_outcomes(
+    table: pd.DataFrame, labels: GripperLabels | None = None, candidates: str = "candidates"
+) -> go.Figure:
+    title = (
+        f"Library outcomes per gripper (gt meshes, {candidates}), annotated with the maximum "
+        "jaw opening"
+    )
     if table.empty:
         return _empty_figure(title, "no library rows on gt meshes")
     x = [_display(g, labels) for g in table["gripper"]]
@@ -515,24 +633,27 @@ def _gripper_outcome_table(df: pd.DataFrame) -> pd.DataFrame:
 
 def gripper_outcome_figure(df: pd.DataFrame) -> go.Figure:
     """Stacked outcome shares of the library trials per gripper, with each jaw opening noted."""
-    return _gripper_outcomes(_gripper_outcome_table(df), gripper_labels(df))
+    return _gripper_outcomes(_gripper_outcome_table(df), gripper_labels(df), candidate_sets(df))
 
 
-def _s_est_vs_errors(s_est: pd.DataFrame, corr: pd.DataFrame, condition: str) -> go.Figure:
-    title = f"S_est against pose errors ({condition})"
-    sub = s_est[(s_est["condition"] == condition) & np.isfinite(s_est["s_est"].astype(float))]
+def _s_est_vs_errors(points: pd.DataFrame, corr: pd.DataFrame, condition: str) -> go.Figure:
+    """``points``: :func:`~graspbench_core.statistics.instance_s_est` (one per instance and
+    estimator); ``corr``: :func:`~graspbench_core.statistics.instance_correlation_table`."""
+    title = (
+        f"S_est against pose errors ({condition}; one point per instance and estimator, S_est "
+        "averaged over the grippers)"
+    )
+    sub = points[points["condition"] == condition]
     if sub.empty:
         return _empty_figure(title, f"no instance with a successful gt grasp under {condition}")
-    rho = corr[(corr["condition"] == condition) & (corr["group"] == "all")].set_index("metric")
+    rho = corr[(corr["condition"] == condition) & (corr["gripper"] == "all")].set_index("metric")
     titles = [
-        f"{POSE_ERROR_LABELS[m]}: Spearman ρ = {rho.loc[m, 'rho']:.2f} (n={rho.loc[m, 'n']})"
+        f"{POSE_ERROR_LABELS[m]}: ρ = {rho.loc[m, 'rho']:.2f} (n={rho.loc[m, 'n']})"
         for m in POSE_ERROR_COLUMNS
     ]
     fig = make_subplots(rows=2, cols=3, subplot_titles=titles, shared_yaxes=True)
     labels = (
         sub["estimator"].astype(str)
-        + " | "
-        + sub["gripper"].astype(str)
         + " | obj "
         + sub["obj_id"].astype(str)
         + " scene "
@@ -541,17 +662,20 @@ def _s_est_vs_errors(s_est: pd.DataFrame, corr: pd.DataFrame, condition: str) ->
         + sub["im_id"].astype(str)
         + " inst "
         + sub["inst"].astype(str)
+        + " | "
+        + sub["n_grippers"].astype(str)
+        + " gripper(s)"
     )
     for i, metric in enumerate(POSE_ERROR_COLUMNS):
         row, col = i // 3 + 1, i % 3 + 1
         for sym in (False, True):
-            mask = (sub["symmetric"] == sym).to_numpy()
+            mask = (sub["symmetric"].astype(bool) == sym).to_numpy()
             fig.add_trace(
                 go.Scattergl(
                     x=sub[metric].to_numpy()[mask],
                     y=sub["s_est"].to_numpy()[mask],
                     mode="markers",
-                    marker={"color": SYMMETRY_COLORS[sym], "size": 5, "opacity": 0.6},
+                    marker={"color": SYMMETRY_COLORS[sym], "size": 6, "opacity": 0.7},
                     name="symmetric" if sym else "not symmetric",
                     legendgroup=str(sym),
                     showlegend=i == 0,
@@ -563,18 +687,114 @@ def _s_est_vs_errors(s_est: pd.DataFrame, corr: pd.DataFrame, condition: str) ->
             )
         fig.update_xaxes(title_text=POSE_ERROR_LABELS[metric], row=row, col=col)
     fig.update_yaxes(title_text="S_est", range=[-0.05, 1.05])
-    fig.update_layout(title=title, height=700)
+    fig.update_layout(title={"text": title, "font": {"size": 14}}, height=700)
     return fig
 
 
 def s_est_vs_pose_error_figure(df: pd.DataFrame, *, condition: str = "gt->gt") -> go.Figure:
     """Scatter of ``S_est`` against te, re, ADD, ADI, MSSD, MSPD for one condition.
 
-    One point per (instance, gripper, estimator); colour: object symmetry; each subplot title
-    carries the Spearman rank correlation over all points.
+    One point per (instance, estimator), ``S_est`` averaged over the grippers (the grippers of an
+    instance share its pose error); colour: object symmetry; each subplot title carries the
+    Spearman rank correlation over those points.
     """
     s_est = s_est_table(df)
-    return _s_est_vs_errors(s_est, rank_correlation_table(s_est), condition)
+    return _s_est_vs_errors(instance_s_est(s_est), instance_correlation_table(s_est), condition)
+
+
+def _s_est_ci(table: pd.DataFrame) -> go.Figure:
+    title = "Mean S_est per estimator (95 % bootstrap interval, resampling instances)"
+    if table.empty:
+        return _empty_figure(title, "no instance with a successful gt grasp")
+    fig = go.Figure()
+    for condition in [c for c in CONDITIONS if c in set(table["condition"])]:
+        sub = table[table["condition"] == condition]
+        fig.add_trace(
+            go.Bar(
+                x=sub["estimator"],
+                y=sub["mean_s_est"],
+                name=condition,
+                error_y={
+                    "type": "data",
+                    "symmetric": False,
+                    "array": sub["ci_high"] - sub["mean_s_est"],
+                    "arrayminus": sub["mean_s_est"] - sub["ci_low"],
+                },
+                customdata=np.stack([sub["ci_low"], sub["ci_high"], sub["n_instances"]], axis=1),
+                hovertemplate=(
+                    "%{x}: S_est %{y:.2f} [%{customdata[0]:.2f}, %{customdata[1]:.2f}] over "
+                    "%{customdata[2]} instances<extra></extra>"
+                ),
+            )
+        )
+    fig.update_layout(
+        title=title,
+        barmode="group",
+        xaxis_title="estimator",
+        yaxis_title="mean S_est",
+        yaxis_range=[0, 1.05],
+        height=420,
+    )
+    return fig
+
+
+def estimator_comparison_table(
+    s_est: pd.DataFrame, *, level: float = 0.95, seed: int = 0
+) -> pd.DataFrame:
+    """Every pair of estimators that share a condition: ``S_est(a) - S_est(b)`` paired on the
+    instances both were run on, with its paired bootstrap interval
+    (:func:`~graspbench_core.statistics.paired_comparison`).
+
+    Columns: ``condition, a, b, n_instances, mean_a, mean_b, difference, ci_low, ci_high``.
+    """
+    cols = ["condition", "a", "b", "n_instances", "mean_a", "mean_b", "difference"]
+    cols += ["ci_low", "ci_high"]
+    records = []
+    for condition in [c for c in CONDITIONS if c in set(s_est["condition"])]:
+        names = sorted(
+            str(e) for e in pd.unique(s_est.loc[s_est["condition"] == condition, "estimator"])
+        )
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                c = paired_comparison(s_est, a, b, condition=condition, level=level, seed=seed)
+                records.append([condition, a, b, c.n_instances, c.mean_a, c.mean_b,
+                                c.difference, c.ci_low, c.ci_high])  # fmt: skip
+    return pd.DataFrame(records, columns=cols)
+
+
+def _comparison(table: pd.DataFrame) -> go.Figure:
+    title = "Paired S_est difference of two estimators (95 % paired bootstrap interval)"
+    table = table[table["n_instances"] > 0]
+    if table.empty:
+        return _empty_figure(title, "no two estimators were run on the same instances")
+    labels = table["a"] + " - " + table["b"] + " (" + table["condition"] + ")"
+    fig = go.Figure(
+        go.Scatter(
+            x=table["difference"],
+            y=labels,
+            mode="markers",
+            marker={"size": 10, "color": "#1f77b4"},
+            error_x={
+                "type": "data",
+                "symmetric": False,
+                "array": table["ci_high"] - table["difference"],
+                "arrayminus": table["difference"] - table["ci_low"],
+            },
+            customdata=np.stack([table["ci_low"], table["ci_high"], table["n_instances"]], axis=1),
+            hovertemplate=(
+                "%{y}: %{x:+.2f} [%{customdata[0]:.2f}, %{customdata[1]:.2f}] on "
+                "%{customdata[2]} instances<extra></extra>"
+            ),
+        )
+    )
+    fig.add_vline(x=0.0, line_dash="dash", line_color="#888")
+    fig.update_layout(
+        title=title,
+        xaxis_title="S_est(a) - S_est(b)",
+        height=max(300, 60 * len(table) + 150),
+        margin={"l": 260},
+    )
+    return fig
 
 
 def s_est_scatter_figure(
@@ -689,31 +909,54 @@ def estimator_outcome_figure(df: pd.DataFrame) -> go.Figure:
     return _estimator_outcomes(_estimator_outcome_table(df))
 
 
-def _mesh_source_s_gen(table: pd.DataFrame, labels: GripperLabels | None = None) -> go.Figure:
-    title = "Mean S_gen per mesh source (grasps planned and simulated on that mesh)"
+_READING_TITLES = {
+    "same mesh": "simulated on the mesh the grasps were planned on",
+    "gt object": "the same candidates executed on the GT object",
+}
+
+
+def _mesh_source_s_gen(
+    table: pd.DataFrame, labels: GripperLabels | None = None, candidates: str = "candidates"
+) -> go.Figure:
+    title = f"Mean S_gen per mesh source ({candidates})"
     if table.empty:
         return _empty_figure(title, "no library rows")
-    fig = go.Figure()
-    for gripper in table["gripper"].unique():
-        sub = table[table["gripper"] == gripper]
-        fig.add_trace(
-            go.Bar(
-                x=sub["mesh_source"],
-                y=sub["mean_s_gen"],
-                error_y={"type": "data", "array": sub["std_s_gen"]},
-                name="all grippers" if gripper == "all" else _display(gripper, labels),
-                marker_color="black" if gripper == "all" else None,
-            )
-        )
-    fig.update_layout(
-        title=title, barmode="group", yaxis_title="mean S_gen", yaxis_range=[0, 1.05], height=450
+    readings = [r for r in _READING_TITLES if r in set(table["executed_on"])]
+    fig = make_subplots(
+        rows=len(readings),
+        cols=1,
+        shared_xaxes=True,
+        subplot_titles=[f"S_gen {_READING_TITLES[r]}" for r in readings],
+        vertical_spacing=0.12,
     )
+    for row, reading in enumerate(readings, start=1):
+        part = table[table["executed_on"] == reading]
+        for gripper in part["gripper"].unique():
+            sub = part[part["gripper"] == gripper]
+            fig.add_trace(
+                go.Bar(
+                    x=sub["mesh_source"],
+                    y=sub["mean_s_gen"],
+                    error_y={"type": "data", "array": sub["std_s_gen"]},
+                    name="all grippers" if gripper == "all" else _display(gripper, labels),
+                    legendgroup=str(gripper),
+                    showlegend=row == 1,
+                    marker_color="black" if gripper == "all" else None,
+                    hovertemplate=f"%{{x}}: mean S_gen %{{y:.2f}} ({reading})<extra></extra>",
+                ),
+                row=row,
+                col=1,
+            )
+        fig.update_yaxes(title_text="mean S_gen", range=[0, 1.05], row=row, col=1)
+    fig.update_xaxes(title_text="mesh source (grasps planned on)", row=len(readings), col=1)
+    fig.update_layout(title=title, barmode="group", height=380 * len(readings) + 70)
     return fig
 
 
 def mesh_source_s_gen_figure(df: pd.DataFrame) -> go.Figure:
-    """Grouped bars of the mean ``S_gen`` per mesh source and gripper (and over all grippers)."""
-    return _mesh_source_s_gen(mesh_source_s_gen_table(df), gripper_labels(df))
+    """Grouped bars of the mean ``S_gen`` per mesh source and gripper (and over all grippers),
+    one panel per reading (simulated on the planning mesh; executed on the GT object)."""
+    return _mesh_source_s_gen(mesh_source_s_gen_table(df), gripper_labels(df), candidate_sets(df))
 
 
 def _mesh_source_outcome_table(df: pd.DataFrame) -> pd.DataFrame:
@@ -787,25 +1030,52 @@ def compounded_error_figure(df: pd.DataFrame) -> go.Figure:
     return _compounded(compounded_error_table(s_est_table(df)))
 
 
-def all_figures(df: pd.DataFrame) -> list[FigureResult]:
-    """Every figure of the report with its tables, computing each shared table once."""
-    sg = s_gen_table(df)
+def all_figures(
+    df: pd.DataFrame,
+    *,
+    no_candidates: NoCandidates = (),
+    planned_instances: Sequence[Mapping[str, object]] = (),
+) -> list[FigureResult]:
+    """Every figure of the report with its tables, computing each shared table once.
+
+    ``no_candidates``: (mesh source, gripper, object) pairs without any candidate (``S_gen =
+    0``); ``planned_instances``: the runner's instance counts per (condition, estimator)
+    (:meth:`~graspbench_core.store.ResultsStore.planned_instances`), for the missed counts.
+    """
+    sg = s_gen_table(df, no_candidates=no_candidates)
     s_est = s_est_table(df)
-    corr = rank_correlation_table(s_est)
-    mean = mean_s_gen_table(df)
-    best = best_gripper_table(df)
+    points = instance_s_est(s_est)
+    corr = instance_correlation_table(s_est)
+    corr_grip = instance_correlation_table(s_est, per_gripper=True)
+    mean = mean_s_gen_table(df, no_candidates=no_candidates)
+    best = best_gripper_table(df, no_candidates=no_candidates)
     grip_out = _gripper_outcome_table(df)
     labels = gripper_labels(df)
+    cand = candidate_sets(df)
     results = [
         FigureResult("gripper_s_gen", "S_gen per object and gripper",
-                     _gripper_s_gen(sg, "gt", labels), (("s_gen", sg),)),
+                     _gripper_s_gen(sg, "gt", labels, cand), (("s_gen", sg),)),
         FigureResult("best_gripper", "Best gripper per object", _best_gripper(best, labels),
                      (("best_gripper", best),)),
-        FigureResult("gripper_mean_s_gen", "Mean S_gen per gripper", _mean_s_gen(mean, labels),
-                     (("gripper_mean_s_gen", mean),)),
+        FigureResult("gripper_mean_s_gen", "Mean S_gen per gripper",
+                     _mean_s_gen(mean, labels, cand), (("gripper_mean_s_gen", mean),)),
         FigureResult("gripper_outcomes", "Outcome breakdown per gripper",
-                     _gripper_outcomes(grip_out, labels), (("gripper_outcomes", grip_out),)),
+                     _gripper_outcomes(grip_out, labels, cand), (("gripper_outcomes", grip_out),)),
     ]  # fmt: skip
+    if not s_est.empty:
+        ci = s_est_ci_table(s_est, by=("estimator", "condition"))
+        ci_grip = s_est_ci_table(s_est, by=("estimator", "condition", "gripper"))
+        ci_obj = s_est_ci_table(s_est, by=("estimator", "condition", "obj_id"))
+        counts = instance_count_table(s_est, planned_instances)
+        comparison = estimator_comparison_table(s_est)
+        results += [
+            FigureResult("s_est_by_estimator", "S_est per estimator, with intervals",
+                         _s_est_ci(ci), (("s_est_ci", ci), ("s_est_ci_per_gripper", ci_grip),
+                                         ("s_est_ci_per_object", ci_obj),
+                                         ("instance_counts", counts))),
+            FigureResult("estimator_comparison", "Paired comparison of estimators",
+                         _comparison(comparison), (("estimator_comparison", comparison),)),
+        ]  # fmt: skip
     conditions = [c for c in CONDITIONS if c in set(s_est["condition"])] or ["gt->gt"]
     for condition in conditions:
         tag = condition.replace("->", "_to_")
@@ -813,22 +1083,26 @@ def all_figures(df: pd.DataFrame) -> list[FigureResult]:
             FigureResult(
                 f"s_est_vs_pose_error_{tag}",
                 f"S_est against pose errors ({condition})",
-                _s_est_vs_errors(s_est, corr, condition),
+                _s_est_vs_errors(points, corr, condition),
                 (
                     (f"s_est_{tag}", s_est[s_est["condition"] == condition]),
                     (f"s_est_rank_correlation_{tag}", corr[corr["condition"] == condition]),
+                    (
+                        f"s_est_rank_correlation_per_gripper_{tag}",
+                        corr_grip[corr_grip["condition"] == condition],
+                    ),
                 ),
             )
         )
     est_out = _estimator_outcome_table(df)
-    ms_sg = mesh_source_s_gen_table(df)
+    ms_sg = mesh_source_s_gen_table(df, no_candidates=no_candidates)
     ms_out = _mesh_source_outcome_table(df)
     comp = compounded_error_table(s_est)
     results += [
         FigureResult("estimator_outcomes", "Outcomes per object and estimator",
                      _estimator_outcomes(est_out), (("estimator_outcomes", est_out),)),
-        FigureResult("mesh_source_s_gen", "S_gen per mesh source",
-                     _mesh_source_s_gen(ms_sg, labels), (("mesh_source_s_gen", ms_sg),)),
+        FigureResult("mesh_source_s_gen", "S_gen per mesh source (both readings)",
+                     _mesh_source_s_gen(ms_sg, labels, cand), (("mesh_source_s_gen", ms_sg),)),
         FigureResult("mesh_source_outcomes", "Outcome breakdown per mesh source",
                      _mesh_source_outcomes(ms_out), (("mesh_source_outcomes", ms_out),)),
         FigureResult("compounded_error", "Compounded error", _compounded(comp),

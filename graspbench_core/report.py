@@ -18,7 +18,7 @@ from plotly.offline import get_plotlyjs
 
 from . import __version__
 from .atomic import atomic_write_bytes
-from .figures import FigureResult, all_figures
+from .figures import OUTCOME_SHARE_DEFINITION, FigureResult, all_figures, candidate_sets
 from .results_schema import OUTCOMES, STAGES
 from .store import ResultsStore
 
@@ -57,6 +57,35 @@ def _summary_table(rows: pd.DataFrame) -> str:
         lines.append(f"<tr><td>{stage}</td><td>{len(sub):,}</td>{cells}</tr>")
     lines.append("</table>")
     return "\n".join(lines)
+
+
+def _definitions(rows: pd.DataFrame, figures: list[FigureResult]) -> str:
+    """What every number of the page means: the protocol's definitions, in words."""
+    counts = next((t for f in figures for name, t in f.tables if name == "instance_counts"), None)
+    items = [
+        f"Candidates: {html.escape(candidate_sets(rows))}. S_gen = library successes / "
+        "candidates per (mesh, gripper, object); an (object, gripper) without any candidate "
+        "has S_gen 0.",
+        "S_est = grasps that succeed at the estimated pose / grasps that succeed at the true "
+        "pose (G_gt), per instance and gripper; an instance with an empty G_gt is left out, an "
+        "instance the estimator missed counts as 0 under missing = fail.",
+        "Means of S_est are over instances; intervals are 95 % percentile bootstraps that "
+        "resample instances (all grippers of an instance together); comparisons of two "
+        "estimators are paired on the instances both were run on; correlations with the pose "
+        "errors use one point per (instance, estimator), S_est averaged over the grippers "
+        "(per-gripper correlations are in the CSV tables).",
+        html.escape(OUTCOME_SHARE_DEFINITION),
+    ]
+    out = ["<h2>Definitions</h2><ul>", *(f"<li>{i}</li>" for i in items), "</ul>"]
+    if counts is not None and len(counts):
+        cols = ["estimator", "condition", "gripper", "n_instances", "n_detected", "n_missed",
+                "missing", "n_empty_G_gt", "n_in_s_est"]  # fmt: skip
+        out.append("<table class='summary'><tr>")
+        out.append("".join(f"<th>{c}</th>" for c in cols) + "</tr>")
+        for r in counts[cols].itertuples(index=False):
+            out.append("<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in r) + "</tr>")
+        out.append("</table>")
+    return "\n".join(out)
 
 
 def write_report(
@@ -115,6 +144,7 @@ def write_report(
             f"<p class='meta'>{html.escape(source)}<br>generated {generated} by graspbench "
             f"{__version__}; {len(rows):,} trial rows</p>",
             _summary_table(rows),
+            _definitions(rows, figures),
             f"<ul>{''.join(toc)}</ul>",
             *sections,
             "</body></html>",
@@ -134,6 +164,15 @@ def report_store(
     st = store if isinstance(store, ResultsStore) else ResultsStore.open(store)
     rows = st.read()
     source = f"results store {st.root} (config hash {', '.join(st.config_hashes)})"
+    figures = all_figures(
+        rows,
+        no_candidates=st.libraries_without_candidates(),
+        planned_instances=st.planned_instances(),
+    )
     return write_report(
-        rows, out_html, title=title or f"graspbench report: {st.root.name}", source=source
+        rows,
+        out_html,
+        title=title or f"graspbench report: {st.root.name}",
+        source=source,
+        figures=figures,
     )

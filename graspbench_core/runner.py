@@ -232,7 +232,9 @@ def _check_same_gripper_model(grasps, spec, path: Path) -> None:
 
 
 def _grasps(task: LibraryTask | EvalTask, mesh=None):
-    from .sampling import sample_antipodal_grasps
+    from .grasps import GraspSet
+    from .meshes import mesh_content_hash
+    from .sampling import NoCandidatesError, sample_antipodal_grasps
 
     path = Path(task.grasps_path)
     if path.is_file():
@@ -243,14 +245,31 @@ def _grasps(task: LibraryTask | EvalTask, mesh=None):
         return grasps
     if not isinstance(task, LibraryTask):
         raise FileNotFoundError(f"{path}: candidate set of the library task not found")
-    grasps = sample_antipodal_grasps(
-        mesh,
-        _gripper(task.gripper, task.grippers_dir),
-        n_candidates=task.n_candidates,
-        seed=task.seed,
-        mesh_source=task.mesh_path,
-        collision_free=task.collision_free,
-    )
+    spec = _gripper(task.gripper, task.grippers_dir)
+    try:
+        grasps = sample_antipodal_grasps(
+            mesh,
+            spec,
+            n_candidates=task.n_candidates,
+            seed=task.seed,
+            mesh_source=task.mesh_path,
+            collision_free=task.collision_free,
+        )
+    except NoCandidatesError as exc:  # S_gen = 0: an empty library, not a failed task
+        log.warning("%s; S_gen counts as 0", exc)
+        grasps = GraspSet(
+            T_o2g=np.zeros((0, 4, 4)),
+            width_m=np.zeros(0),
+            contacts_m=np.zeros((0, 2, 3)),
+            gripper=spec.name,
+            mesh_hash=mesh_content_hash(mesh),
+            seed=task.seed,
+            params=exc.params,
+            counts=exc.counts,
+            mesh_source=task.mesh_path,
+            gripper_model_source=spec.model_source,
+            gripper_urdf_hash=spec.urdf_hash,
+        )
     path.parent.mkdir(parents=True, exist_ok=True)
     grasps.save(path)
     return grasps

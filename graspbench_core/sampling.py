@@ -84,6 +84,7 @@ from .tolerances import tol
 __all__ = [
     "PAIR_REJECT_REASONS",
     "POSE_REJECT_REASONS",
+    "NoCandidatesError",
     "resolve_gripper",
     "sample_antipodal_grasps",
 ]
@@ -111,6 +112,18 @@ FINGER_ROD_SPACING_M = 0.01
 that passes between rods is not seen; wide pads get more than three rods)."""
 
 _SAMPLER_VERSION = 3
+
+
+class NoCandidatesError(ValueError):
+    """The sampler found no candidate at all (the object does not fit the gripper's opening, or
+    no surface pair is antipodal). ``counts`` says why; ``params`` are the sampling parameters."""
+
+    def __init__(self, message: str, *, counts: dict[str, int], params: dict) -> None:
+        super().__init__(message)
+        self.counts = counts
+        self.params = params
+
+
 _MIN_BATCH = 256
 _MAX_BATCH = 65536
 
@@ -500,13 +513,7 @@ def sample_antipodal_grasps(
             counts["surface_points"],
         )
     rejected = ", ".join(f"{r} {counts[r]}" for r in (*PAIR_REJECT_REASONS, *POSE_REJECT_REASONS))
-    if n_kept == 0:
-        raise ValueError(
-            f"{name}: no antipodal grasp candidate for gripper {spec.name} (opening "
-            f"{w_min:.4g}-{w_max:.4g} m, mu {mu}) in {counts['surface_points']} surface points; "
-            f"rejected: {rejected}"
-        )
-    if n_kept < n_candidates:
+    if 0 < n_kept < n_candidates:
         log.warning(
             "%s: only %d of %d candidates for gripper %s after %d surface points (rejected: %s)",
             name,
@@ -539,6 +546,14 @@ def sample_antipodal_grasps(
         "ray_offset_m": eps,
         "ray_backend": rays.backend,
     }
+    if n_kept == 0:
+        raise NoCandidatesError(
+            f"{name}: no antipodal grasp candidate for gripper {spec.name} (opening "
+            f"{w_min:.4g}-{w_max:.4g} m, mu {mu}) in {counts['surface_points']} surface points; "
+            f"rejected: {rejected}",
+            counts=counts,
+            params=params,
+        )
     # seeded shuffle: any prefix is a fair sample (poses are generated pair by pair)
     order = rng.permutation(n_kept)
     return GraspSet(

@@ -62,6 +62,7 @@ __all__ = [
     "TaskFailure",
     "eval_task_id",
     "library_task_id",
+    "parse_library_task_id",
     "task_kind",
 ]
 
@@ -121,6 +122,14 @@ def eval_task_id(
         f"eval/{condition}/{estimator}/{gripper}/"
         f"{int(scene_id)}/{int(im_id)}/{int(obj_id)}/{int(inst)}"
     )
+
+
+def parse_library_task_id(task_id: str) -> tuple[str, str, int]:
+    """``(mesh_source, gripper, obj_id)`` of a :func:`library_task_id`."""
+    kind, mesh_source, gripper, obj_id = task_id.split("/")
+    if kind != "library":
+        raise ValueError(f"task id {task_id!r} is not a library task id")
+    return mesh_source, gripper, int(obj_id)
 
 
 def task_kind(task_id: str) -> str:
@@ -410,6 +419,15 @@ class ResultsStore:
     def done_tasks(self) -> set[str]:
         """The ids of every finished task."""
         return self._committed_files()[1]
+
+    def libraries_without_candidates(self) -> list[tuple[str, str, int]]:
+        """``(mesh_source, gripper, obj_id)`` of every finished library task with no rows: the
+        sampler found no candidate, so ``S_gen = 0`` (PROTOCOL.md)."""
+        done = {t for t in self.done_tasks() if task_kind(t) == "library"}
+        if not done:
+            return []
+        with_rows = set(self.read_table(["task_id"]).column("task_id").unique().to_pylist())
+        return sorted(parse_library_task_id(t) for t in done - with_rows)
 
     def write_task(
         self,

@@ -434,3 +434,43 @@ def test_estimator_error_models_on_many_instances() -> None:
         ValueError, match=r"chamfer_mm: no measured Chamfer distance for objects \[2\]"
     ):
         te_by_object({1: 1.0})
+
+
+def test_reconstruction_libraries_are_read_both_ways(demo: Path, tmp_path: Path) -> None:
+    """A reconstruction's candidates are simulated on the reconstruction and executed on the GT
+    object (``library_on_gt``); for the GT mesh the two readings are the same trials."""
+    from graspbench_core.figures import mesh_source_s_gen_table
+    from graspbench_core.runner import run_experiment
+    from graspbench_core.store import ResultsStore
+
+    text = (demo / CONFIG_FILE).read_text()
+    cut = text.index("[dataset]")
+    cfg_text = 'objects = [14]\ngrippers = ["robotiq_2f_85"]\nconditions = []\n\n' + text[
+        cut:
+    ].replace("n_candidates = 200", "n_candidates = 16")
+    cfg_text = cfg_text.replace('store = "runs/demo"', f'store = "{tmp_path / "store"}"')
+    path = demo / "both_readings.toml"
+    path.write_text(cfg_text)
+    summary = run_experiment(load_config(path), executor="serial")
+    assert not summary.tasks_failed
+    rows = ResultsStore.open(tmp_path / "store", read_only=True).read(categorical=False)
+    on_gt = rows[rows.stage == "library_on_gt"]
+    assert set(on_gt.mesh_source) == {"neuralangelo", "instant-ngp"}
+    for source, lib in rows[rows.stage == "library"].groupby("mesh_source"):
+        if source == "gt":
+            continue
+        assert sorted(on_gt.grasp_id[on_gt.mesh_source == source]) == sorted(lib.grasp_id)
+    table = mesh_source_s_gen_table(rows).set_index(["executed_on", "mesh_source", "gripper"])
+    assert {"same mesh", "gt object"} == set(table.index.get_level_values(0))
+    gt_same = table.loc[("same mesh", "gt", "robotiq_2f_85"), "mean_s_gen"]
+    gt_on_gt = table.loc[("gt object", "gt", "robotiq_2f_85"), "mean_s_gen"]
+    assert gt_same == gt_on_gt
+    for source in ("neuralangelo", "instant-ngp"):
+        lib = rows[(rows.stage == "library") & (rows.mesh_source == source)]
+        ex = on_gt[on_gt.mesh_source == source]
+        assert table.loc[("same mesh", source, "robotiq_2f_85"), "mean_s_gen"] == pytest.approx(
+            (lib.outcome == "success").mean()
+        )
+        assert table.loc[("gt object", source, "robotiq_2f_85"), "mean_s_gen"] == pytest.approx(
+            (ex.outcome == "success").mean()
+        )

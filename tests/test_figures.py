@@ -281,6 +281,11 @@ def test_figures_show_the_table_numbers(rows: pd.DataFrame) -> None:
     sc = s_est_vs_pose_error_figure(rows, condition="gt->recon")
     se = s_est_table(rows)
     se = se[(se["condition"] == "gt->recon") & se["s_est"].notna()]
+    # one point per (instance, estimator): S_est averaged over the grippers
+    inst_keys = ["scene_id", "im_id", "obj_id", "inst", "estimator"]
+    se = se.groupby(inst_keys, as_index=False).agg(
+        {"s_est": "mean", **{m: "first" for m in POSE_ERROR_COLUMNS}}
+    )
     titles = [a.text for a in sc.layout.annotations]
     for metric, title in zip(POSE_ERROR_COLUMNS, titles, strict=True):
         rho = stats.spearmanr(se[metric], se["s_est"]).statistic

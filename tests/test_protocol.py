@@ -324,3 +324,51 @@ def test_ycb_mass_reaches_every_task(tmp_path, shared_data):
     (task,) = plan_library_tasks(cfg, BopDataset(cfg.dataset_root))
     assert dict(task.trial_overrides)["object_mass_kg"] == pytest.approx(0.411)
     assert cfg.results_changing_settings()["trial"]["object_mass"] == "ycb"
+
+
+def test_an_object_without_candidates_has_s_gen_zero(tmp_path, shared_data):
+    """The WSG 32 (32 mm) cannot open around any part of the cracker box: no candidate, S_gen 0,
+    counted in the per-gripper mean instead of dropping the object."""
+    from graspbench_core.config import load_config
+    from graspbench_core.figures import all_figures, mean_s_gen_table
+    from graspbench_core.runner import run_experiment
+    from graspbench_core.store import ResultsStore
+
+    ycbv = shared_data / "ycbv"
+    path = tmp_path / "lib.toml"
+    path.write_text(
+        f"""
+objects = [2, 6]
+grippers = ["wsg_32"]
+gripper_assets = "{shared_data / "grippers" / "burg_toolkit"}"
+conditions = []
+
+[dataset]
+root = "{ycbv}"
+split = "test"
+
+[mesh_sources]
+gt = "{ycbv / "models"}"
+
+[sampling]
+n_candidates = 6
+seed = 0
+
+[output]
+store = "{tmp_path / "store"}"
+"""
+    )
+    summary = run_experiment(load_config(path), executor="serial")
+    assert not summary.tasks_failed and summary.tasks_run["library"] == 2
+    store = ResultsStore.open(tmp_path / "store", read_only=True)
+    assert store.libraries_without_candidates() == [("gt", "wsg_32", 2)]
+    rows = store.read(categorical=False)
+    assert set(rows.obj_id) == {6}
+    mean = mean_s_gen_table(rows, no_candidates=store.libraries_without_candidates())
+    (row,) = mean.itertuples()
+    s_gen_6 = (rows.outcome == "success").mean()
+    assert (row.n_objects, row.n_no_candidates) == (2, 1)
+    assert row.mean_s_gen == pytest.approx(s_gen_6 / 2)
+    figs = {f.name: f for f in all_figures(rows, no_candidates=[("gt", "wsg_32", 2)])}
+    assert "count as 0" in figs["gripper_mean_s_gen"].figure.layout.title.text
+    assert "paper's candidates" in figs["gripper_s_gen"].figure.layout.title.text

@@ -24,7 +24,8 @@ def requests(ycbv_dir: Path, grippers_dir: Path) -> list[tuple[TrialRequest, obj
     """Mustard-bottle candidates with their direct (in-process) trial results."""
     mesh = load_object_mesh(ycbv_dir / "models" / "obj_000005.ply")
     spec = get_gripper("franka", grippers_dir=grippers_dir)
-    grasps = sample_antipodal_grasps(mesh, spec, n_candidates=16, seed=0)
+    # collision-free: trials that close and lift (the scheduling tests need long trials)
+    grasps = sample_antipodal_grasps(mesh, spec, n_candidates=16, seed=0, collision_free=True)
     out = []
     for k in range(len(grasps)):
         req = TrialRequest(
