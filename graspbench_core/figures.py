@@ -66,7 +66,6 @@ __all__ = [
     "mesh_source_s_gen_figure",
     "mesh_source_s_gen_table",
     "outcome_table",
-    "rank_correlation_table",
     "s_est_scatter_figure",
     "s_est_table",
     "s_est_vs_pose_error_figure",
@@ -412,45 +411,6 @@ def grasp_transitions(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def rank_correlation_table(s_est: pd.DataFrame) -> pd.DataFrame:
-    """Spearman rank correlation of ``S_est`` with each pose error, per condition.
-
-    Takes :func:`s_est_table`'s output (rows with NaN ``S_est`` are left out). Columns:
-    ``condition, metric, group`` (``all``, ``symmetric``, ``asymmetric``), ``n``, ``rho``,
-    ``p_value`` (NaN when fewer than 3 points or a constant column).
-    """
-    records = []
-    valid = s_est[np.isfinite(s_est["s_est"].to_numpy(dtype=float))]
-    for condition in [c for c in CONDITIONS if c in set(valid["condition"])]:
-        sub = valid[valid["condition"] == condition]
-        groups = {
-            "all": sub,
-            "symmetric": sub[sub["symmetric"]],
-            "asymmetric": sub[~sub["symmetric"].astype(bool)],
-        }
-        for metric in POSE_ERROR_COLUMNS:
-            for group, g in groups.items():
-                x = g[metric].to_numpy(dtype=float)
-                y = g["s_est"].to_numpy(dtype=float)
-                keep = np.isfinite(x)
-                x, y = x[keep], y[keep]
-                rho = p = float("nan")
-                if len(x) >= 3 and np.ptp(x) > 0 and np.ptp(y) > 0:
-                    res = stats.spearmanr(x, y)
-                    rho, p = float(res.statistic), float(res.pvalue)
-                records.append(
-                    {
-                        "condition": condition,
-                        "metric": metric,
-                        "group": group,
-                        "n": len(x),
-                        "rho": rho,
-                        "p_value": p,
-                    }
-                )
-    return pd.DataFrame(records, columns=["condition", "metric", "group", "n", "rho", "p_value"])
-
-
 def compounded_error_table(s_est: pd.DataFrame) -> pd.DataFrame:
     """Mean ``S_est`` per reconstruction and estimator under ``gt->recon`` and ``recon->recon``.
 
@@ -646,7 +606,9 @@ def _s_est_vs_errors(points: pd.DataFrame, corr: pd.DataFrame, condition: str) -
     sub = points[points["condition"] == condition]
     if sub.empty:
         return _empty_figure(title, f"no instance with a successful gt grasp under {condition}")
-    rho = corr[(corr["condition"] == condition) & (corr["gripper"] == "all")].set_index("metric")
+    rho = corr[
+        (corr["condition"] == condition) & (corr["gripper"] == "all") & (corr["group"] == "all")
+    ].set_index("metric")
     titles = [
         f"{POSE_ERROR_LABELS[m]}: ρ = {rho.loc[m, 'rho']:.2f} (n={rho.loc[m, 'n']})"
         for m in POSE_ERROR_COLUMNS

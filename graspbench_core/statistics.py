@@ -145,11 +145,12 @@ def instance_correlation_table(s_est: pd.DataFrame, *, per_gripper: bool = False
     (``per_gripper=True``, ``level="instance, gripper"``: one point per instance and estimator
     for that gripper).
 
-    Columns: ``condition, gripper`` (``"all"`` at the instance level), ``metric, level, n,
+    Columns: ``condition, gripper`` (``"all"`` at the instance level), ``metric, group``
+    (``all``, ``symmetric``, ``asymmetric``: the objects with / without a symmetry), ``level, n,
     rho, p_value`` (NaN with fewer than 3 points or a constant column). Missed instances (NaN
     pose errors) are left out of the correlations.
     """
-    cols = ["condition", "gripper", "metric", "level", "n", "rho", "p_value"]
+    cols = ["condition", "gripper", "metric", "group", "level", "n", "rho", "p_value"]
     if per_gripper:
         valid = s_est[np.isfinite(s_est["s_est"].to_numpy(dtype=float))]
         groups = [
@@ -162,16 +163,22 @@ def instance_correlation_table(s_est: pd.DataFrame, *, per_gripper: bool = False
         level = "instance"
     records = []
     for condition, gripper, sub in groups:
+        sym = sub["symmetric"].astype(bool).to_numpy()
         for metric in POSE_ERROR_COLUMNS:
-            x = sub[metric].to_numpy(dtype=float)
-            y = sub["s_est"].to_numpy(dtype=float)
-            keep = np.isfinite(x)
-            x, y = x[keep], y[keep]
-            rho = p = float("nan")
-            if len(x) >= 3 and np.ptp(x) > 0 and np.ptp(y) > 0:
-                res = stats.spearmanr(x, y)
-                rho, p = float(res.statistic), float(res.pvalue)
-            records.append([condition, gripper, metric, level, len(x), rho, p])
+            for group, mask in (
+                ("all", np.ones_like(sym)),
+                ("symmetric", sym),
+                ("asymmetric", ~sym),
+            ):
+                x = sub[metric].to_numpy(dtype=float)[mask]
+                y = sub["s_est"].to_numpy(dtype=float)[mask]
+                keep = np.isfinite(x)
+                x, y = x[keep], y[keep]
+                rho = p = float("nan")
+                if len(x) >= 3 and np.ptp(x) > 0 and np.ptp(y) > 0:
+                    res = stats.spearmanr(x, y)
+                    rho, p = float(res.statistic), float(res.pvalue)
+                records.append([condition, gripper, metric, group, level, len(x), rho, p])
     return pd.DataFrame(records, columns=cols)
 
 

@@ -534,11 +534,7 @@ class _Run:
     def drift(self) -> tuple[float, float]:
         """Translation (m) and rotation (deg) of the object in the gripper since closing."""
         assert self.pose_g2o_closed is not None
-        p0, q0 = self.pose_g2o_closed
-        p, q = self._pose_g2o()
-        _, (x, y, z, w) = compose_pq(invert_pq((p0, q0)), (p, q))
-        angle_rad = 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
-        return math.dist(p, p0), math.degrees(angle_rad)
+        return _motion(self.pose_g2o_closed, self._pose_g2o())
 
     def lost(self) -> str:
         """Why the object is lost ('' while held): fewer than two fingers touch it, or (with
@@ -572,11 +568,8 @@ class _Run:
 
     def world_motion(self) -> tuple[float, float]:
         """Translation (m) and rotation (deg) of the object in the world since the spawn."""
-        p0, q0 = self.pose_w2o_spawn
-        p, q = pb.getBasePositionAndOrientation(self.w.object, physicsClientId=self.c)
-        _, (x, y, z, w) = compose_pq(invert_pq((p0, q0)), (p, q))
-        angle_rad = 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
-        return math.dist(p, p0), math.degrees(angle_rad)
+        now = pb.getBasePositionAndOrientation(self.w.object, physicsClientId=self.c)
+        return _motion(self.pose_w2o_spawn, now)
 
     def link_name(self, link: int) -> str:
         """What a gripper link is, for reasons: ``finger 1 (link name)``, ``palm (name)``."""
@@ -587,6 +580,13 @@ class _Run:
             name = pb.getJointInfo(self.g.body, link, physicsClientId=c)[12].decode()
         finger = self.g.link_to_finger.get(link)
         return f"finger {finger + 1} ({name})" if finger is not None else f"palm ({name})"
+
+    def collision(self, depth_m: float, link: int, where: str) -> _TrialEnd:
+        """``collision``, naming the penetrating link, its depth and where it happened."""
+        return _TrialEnd(
+            "collision",
+            f"{self.link_name(link)} inside the object by {depth_m * 1000:.1f} mm, {where}",
+        )
 
     def no_contact(self) -> _TrialEnd:
         """``no_contact`` after closing, with how the close moved the object."""
@@ -623,10 +623,7 @@ class _Run:
             if depth > s.penetration_depth_m:
                 g.set_tcp_pose(T_w2g)
                 where = f"{-d * 1000:.0f} mm before the target" if d < 0 else "at the target"
-                raise _TrialEnd(
-                    "collision",
-                    f"{self.link_name(link)} inside the object by {depth * 1000:.1f} mm, {where}",
-                )
+                raise self.collision(depth, link, where)
         near = pb.getClosestPoints(g.body, w.object, s.far_from_object_m, physicsClientId=self.c)
         if not near:
             # the estimate is so far off that the fingers close on nothing (no simulation needed:
@@ -646,11 +643,7 @@ class _Run:
                 if not self.fast:
                     depth, link = self.deepest_penetration()
                     if depth > s.penetration_depth_m:
-                        raise _TrialEnd(
-                            "collision",
-                            f"{self.link_name(link)} inside the object by {depth * 1000:.1f} mm "
-                            "at the target, before closing",
-                        )
+                        raise self.collision(depth, link, "at the target, before closing")
         # close
         self.set_phase("close")
         g.drive_close()
@@ -758,6 +751,13 @@ class _Run:
             T_w2o=np.stack(To),
             joint_names=names,
         )
+
+
+def _motion(a: PosQuat, b: PosQuat) -> tuple[float, float]:
+    """Translation (m) and rotation angle (deg) from pose ``a`` to pose ``b``."""
+    _, (x, y, z, w) = compose_pq(invert_pq(a), b)
+    angle_rad = 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
+    return math.dist(b[0], a[0]), math.degrees(angle_rad)
 
 
 def _fingers(n: int) -> str:

@@ -28,7 +28,6 @@ from graspbench_core.figures import (
     gripper_outcome_figure,
     gripper_s_gen_figure,
     mean_s_gen_table,
-    rank_correlation_table,
     s_est_scatter_figure,
     s_est_table,
     s_est_vs_pose_error_figure,
@@ -43,6 +42,7 @@ from graspbench_core.results_schema import (
     synthetic_rows,
     to_table,
 )
+from graspbench_core.statistics import instance_correlation_table
 from graspbench_core.store import ResultsStore
 
 INST = ("scene_id", "im_id", "obj_id", "inst", "gripper", "estimator", "condition")
@@ -229,10 +229,17 @@ def test_s_gen_and_s_est_match_independent_recomputation(rows: pd.DataFrame) -> 
 
 def test_rank_correlation_equals_pearson_of_ranks(rows: pd.DataFrame) -> None:
     se = s_est_table(rows)
-    corr = rank_correlation_table(se)
+    corr = instance_correlation_table(se)
     assert set(corr["condition"]) == {"gt->gt", "gt->recon", "recon->recon"}
+    assert set(corr["level"]) == {"instance"}
+    se = se[se["s_est"].notna()]
+    # one point per (instance, estimator): S_est averaged over the grippers
+    keys = ["scene_id", "im_id", "obj_id", "inst", "estimator", "condition"]
+    se = se.groupby(keys, as_index=False).agg(
+        {"s_est": "mean", "symmetric": "first", **{m: "first" for m in POSE_ERROR_COLUMNS}}
+    )
     for r in corr.itertuples():
-        sub = se[(se["condition"] == r.condition) & se["s_est"].notna()]
+        sub = se[se["condition"] == r.condition]
         if r.group != "all":
             sub = sub[sub["symmetric"] == (r.group == "symmetric")]
         x = sub[r.metric].rank().to_numpy()

@@ -5,6 +5,7 @@ Real grippers and real YCB-V meshes, annotations and estimates from ../shared/da
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -269,6 +270,12 @@ def test_a_missed_instance_counts_as_zero_or_is_skipped(
     out = capsys.readouterr().out
     line = next(ln for ln in out.splitlines() if ln.startswith("gdrnppso") and "franka" in ln)
     assert line.split()[3:6] == ["3", "2", "1"] and f"({missing})" in line
+    assert cli_main(["status", str(cfg.store), "--json"]) == 0
+    status = json.loads(capsys.readouterr().out)
+    (counts,) = status["instances"]
+    assert (counts["n_detected"], counts["n_missed"], counts["missing"]) == (2, 1, missing)
+    (overall,) = [r for r in status["s_est"] if r["gripper"] == "all"]
+    assert overall["n_instances"] == (3 if missing == "fail" else 2)
 
 
 @pytest.mark.parametrize(

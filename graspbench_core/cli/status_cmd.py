@@ -38,7 +38,10 @@ def run(args: argparse.Namespace) -> int:
         out = asdict(prog)
         out["config_hashes"] = list(store.config_hashes)
         out["failures"] = {t: asdict(f) for t, f in failures.items()}
-        print(json.dumps(out, indent=2, sort_keys=True))
+        counts, ci = _s_est_tables(store)
+        out["instances"] = counts.to_dict("records")
+        out["s_est"] = ci.to_dict("records")
+        print(json.dumps(out, indent=2, sort_keys=True, default=_json_scalar))
         return 0
     meta = store.metadata
     print(f"results store {store.root}")
@@ -82,22 +85,36 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_s_est(store) -> None:
-    """Per estimator: instances, detected, missed, empty G_gt, and S_est with its interval."""
+def _json_scalar(v):
+    return v.item() if hasattr(v, "item") else str(v)
+
+
+def _s_est_tables(store):
+    """The instance counts and the S_est intervals per (estimator, condition[, gripper])."""
+    import pandas as pd
+
     from ..figures import s_est_table
     from ..statistics import instance_count_table, s_est_ci_table
 
     rows = store.read(where={"stage": ["gt", "est"]}, categorical=False)
-    if rows.empty and not store.planned_instances():
-        return
     s_est = s_est_table(rows)
     counts = instance_count_table(s_est, store.planned_instances())
+    ci = pd.concat(
+        [
+            s_est_ci_table(s_est, by=("estimator", "condition")).assign(gripper="all"),
+            s_est_ci_table(s_est, by=("estimator", "condition", "gripper")),
+        ],
+        ignore_index=True,
+    )
+    return counts, ci
+
+
+def _print_s_est(store) -> None:
+    """Per estimator: instances, detected, missed, empty G_gt, and S_est with its interval."""
+    counts, table = _s_est_tables(store)
     if counts.empty:
         return
-    per_gripper = s_est_ci_table(s_est, by=("estimator", "condition", "gripper"))
-    overall = s_est_ci_table(s_est, by=("estimator", "condition"))
-    ci = {tuple(r[:3]): r for r in per_gripper.itertuples(index=False)}
-    ci |= {(r[0], r[1], "all"): r for r in overall.itertuples(index=False)}
+    ci = {(r.estimator, r.condition, r.gripper): r for r in table.itertuples(index=False)}
     print()
     print("S_est per estimator (mean over instances and grippers; 95 % bootstrap interval over")
     print("instances; missed instances count as 0 under missing=fail, empty G_gt is left out):")
