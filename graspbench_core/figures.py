@@ -750,8 +750,12 @@ def _comparison(table: pd.DataFrame) -> go.Figure:
         )
     )
     fig.add_vline(x=0.0, line_dash="dash", line_color="#888")
+    lo = min(0.0, float(table["ci_low"].min()))
+    hi = max(0.0, float(table["ci_high"].max()))
+    pad = 0.1 * max(hi - lo, 0.1)
     fig.update_layout(
         title=title,
+        xaxis_range=[lo - pad, hi + pad],
         xaxis_title="S_est(a) - S_est(b)",
         height=max(300, 60 * len(table) + 150),
         margin={"l": 260},

@@ -495,27 +495,17 @@ def match_instances(
             inst = match.instance
             if match.estimate is None:
                 missed += 1
-                if cfg.missing == "fail":
-                    out.append(
-                        MatchedInstance(
-                            condition=ev.condition,
-                            estimator=ev.estimator,
-                            planned_on=ev.planned_on,
-                            est_mesh=ev.est_mesh,
-                            instance=inst,
-                            T_c2o_est=None,
-                            pose_errors=nan_errors,
-                        )
+                if cfg.missing != "fail":
+                    continue
+                T_c2o_est, pose_errors = None, nan_errors
+            else:
+                if inst.obj_id not in contexts:
+                    contexts[inst.obj_id] = ModelErrorContext(
+                        dataset.model_points(inst.obj_id), dataset.info(inst.obj_id)
                     )
-                continue
-            if inst.obj_id not in contexts:
-                contexts[inst.obj_id] = ModelErrorContext(
-                    dataset.model_points(inst.obj_id), dataset.info(inst.obj_id)
-                )
-            errs = compute_pose_errors(
-                match.estimate.T_c2o, inst.T_c2o_gt, inst.K, contexts[inst.obj_id]
-            )
-            err_cols = dict(zip(POSE_ERROR_COLUMNS, errs.as_dict().values(), strict=True))
+                T_c2o_est = match.estimate.T_c2o
+                errs = compute_pose_errors(T_c2o_est, inst.T_c2o_gt, inst.K, contexts[inst.obj_id])
+                pose_errors = tuple(zip(POSE_ERROR_COLUMNS, errs.as_dict().values(), strict=True))
             out.append(
                 MatchedInstance(
                     condition=ev.condition,
@@ -523,8 +513,8 @@ def match_instances(
                     planned_on=ev.planned_on,
                     est_mesh=ev.est_mesh,
                     instance=inst,
-                    T_c2o_est=match.estimate.T_c2o,
-                    pose_errors=tuple(err_cols.items()),
+                    T_c2o_est=T_c2o_est,
+                    pose_errors=pose_errors,
                 )
             )
     log.info(

@@ -572,14 +572,17 @@ class _Run:
         return _motion(self.pose_w2o_spawn, now)
 
     def link_name(self, link: int) -> str:
-        """What a gripper link is, for reasons: ``finger 1 (link name)``, ``palm (name)``."""
+        """What a gripper link is, for reasons: ``finger 1 (link name)``, ``palm (base link
+        name)`` or ``link <name>`` (knuckles and other non-finger links)."""
         c = self.c
         if link < 0:
             name = pb.getBodyInfo(self.g.body, physicsClientId=c)[0].decode()
         else:
             name = pb.getJointInfo(self.g.body, link, physicsClientId=c)[12].decode()
         finger = self.g.link_to_finger.get(link)
-        return f"finger {finger + 1} ({name})" if finger is not None else f"palm ({name})"
+        if finger is not None:
+            return f"finger {finger + 1} ({name})"
+        return f"palm ({name})" if link < 0 else f"link {name}"
 
     def collision(self, depth_m: float, link: int, where: str) -> _TrialEnd:
         """``collision``, naming the penetrating link, its depth and where it happened."""

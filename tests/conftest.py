@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -42,3 +43,50 @@ def ycbv_dataset(ycbv_dir: Path):
 def ycbv_instances(ycbv_dataset):
     """The 55 real GT instances of the slice."""
     return ycbv_dataset.instances()
+
+
+def experiment_toml(
+    path: Path,
+    *,
+    store: Path,
+    objects=(2,),
+    grippers=("franka",),
+    n_candidates: int = 12,
+    seed: int = 3,
+    conditions=("gt->gt",),
+    results: Path | None = POSE_RESULTS / "gdrnppso_ycbv-test.csv",
+    sampling_extra: str = "",
+    extra: str = "",
+) -> Path:
+    """Write an experiment config on the real slice (GT meshes, real grippers; one GDRNPP-like
+    estimator reading ``results`` unless None) and return its path."""
+    estimator = (
+        f'[[estimators]]\nname = "gdrnppso"\nmesh = "gt"\nresults = "{results}"\n'
+        if results is not None
+        else ""
+    )
+    path.write_text(
+        f"""
+objects = {list(objects)}
+grippers = {json.dumps(list(grippers))}
+gripper_assets = "{GRIPPERS_DIR}"
+conditions = {json.dumps(list(conditions))}
+
+[dataset]
+root = "{YCBV}"
+split = "test"
+
+[mesh_sources]
+gt = "{YCBV / "models"}"
+
+{estimator}
+[sampling]
+n_candidates = {n_candidates}
+seed = {seed}
+{sampling_extra}
+{extra}
+[output]
+store = "{store}"
+"""
+    )
+    return path

@@ -21,6 +21,8 @@ from graspbench_core.stages import build_library
 from graspbench_core.transforms import make_transform
 from graspbench_core.trial import TrialSettings, get_world, run_trial
 
+from .conftest import experiment_toml
+
 R_DOWN = np.diag([1.0, -1.0, -1.0])
 """Approach from above (z_g = -z_w), closing along world x."""
 
@@ -110,7 +112,7 @@ def test_collision_reason_names_the_link_and_depth(grippers_dir):
     r = run_trial(spec, wide, np.eye(4), make_transform(R_DOWN, (0, 0, 0)), spec.max_width_m)
     assert r.outcome == "collision"
     assert "inside the object by" in r.reason and "mm before the target" in r.reason
-    assert r.reason.startswith(("finger", "palm"))
+    assert r.reason.startswith(("finger", "palm", "link"))
 
 
 def test_no_contact_reason_says_how_the_object_moved(grippers_dir):
@@ -181,40 +183,14 @@ def test_ycb_masses_match_the_published_table(ycbv_dir):
 
 
 def _experiment(tmp_path, shared, *, missing: str, results, extra: str = "") -> Path:
-    ycbv = shared / "ycbv"
-    cfg = tmp_path / f"{missing}.toml"
-    cfg.write_text(
-        f"""
-objects = [2]
-grippers = ["franka"]
-gripper_assets = "{shared / "grippers" / "burg_toolkit"}"
-conditions = ["gt->gt"]
-
-[dataset]
-root = "{ycbv}"
-split = "test"
-
-[mesh_sources]
-gt = "{ycbv / "models"}"
-
-[[estimators]]
-name = "gdrnppso"
-mesh = "gt"
-results = "{results}"
-
-[sampling]
-n_candidates = 10
-seed = 3
-collision_free = true
-
-[evaluation]
-missing = "{missing}"
-{extra}
-[output]
-store = "{tmp_path / missing}"
-"""
+    return experiment_toml(
+        tmp_path / f"{missing}.toml",
+        store=tmp_path / missing,
+        n_candidates=10,
+        results=results,
+        sampling_extra="collision_free = true",
+        extra=f'[evaluation]\nmissing = "{missing}"\n{extra}',
     )
-    return cfg
 
 
 @pytest.fixture(scope="module")
@@ -341,29 +317,15 @@ def test_an_object_without_candidates_has_s_gen_zero(tmp_path, shared_data):
     from graspbench_core.runner import run_experiment
     from graspbench_core.store import ResultsStore
 
-    ycbv = shared_data / "ycbv"
-    path = tmp_path / "lib.toml"
-    path.write_text(
-        f"""
-objects = [2, 6]
-grippers = ["wsg_32"]
-gripper_assets = "{shared_data / "grippers" / "burg_toolkit"}"
-conditions = []
-
-[dataset]
-root = "{ycbv}"
-split = "test"
-
-[mesh_sources]
-gt = "{ycbv / "models"}"
-
-[sampling]
-n_candidates = 6
-seed = 0
-
-[output]
-store = "{tmp_path / "store"}"
-"""
+    path = experiment_toml(
+        tmp_path / "lib.toml",
+        store=tmp_path / "store",
+        objects=(2, 6),
+        grippers=("wsg_32",),
+        n_candidates=6,
+        seed=0,
+        conditions=(),
+        results=None,
     )
     summary = run_experiment(load_config(path), executor="serial")
     assert not summary.tasks_failed and summary.tasks_run["library"] == 2

@@ -21,6 +21,8 @@ from graspbench_core.config import load_config
 from graspbench_core.runner import run_experiment
 from graspbench_core.store import ResultsStore
 
+from .conftest import experiment_toml
+
 KEYS = ["task_id", "stage", "grasp_id"]
 # Wall times differ between runs; everything else must be identical.
 VOLATILE = ["wall_time_s"]
@@ -29,36 +31,9 @@ VOLATILE = ["wall_time_s"]
 def _config(
     tmp_path: Path, shared: Path, *, store: str = "store", n: int = 12, objects=(2,)
 ) -> Path:
-    cfg = tmp_path / f"{store}.toml"
-    ycbv = shared / "ycbv"
-    cfg.write_text(
-        f"""
-objects = {list(objects)}
-grippers = ["franka"]
-gripper_assets = "{shared / "grippers" / "burg_toolkit"}"
-conditions = ["gt->gt"]
-
-[dataset]
-root = "{ycbv}"
-split = "test"
-
-[mesh_sources]
-gt = "{ycbv / "models"}"
-
-[[estimators]]
-name = "gdrnppso"
-mesh = "gt"
-results = "{shared / "pose_results" / "gdrnppso_ycbv-test.csv"}"
-
-[sampling]
-n_candidates = {n}
-seed = 3
-
-[output]
-store = "{tmp_path / store}"
-"""
+    return experiment_toml(
+        tmp_path / f"{store}.toml", store=tmp_path / store, n_candidates=n, objects=objects
     )
-    return cfg
 
 
 def _rows(store_path: Path) -> pd.DataFrame:

@@ -125,10 +125,11 @@ def _print_s_est(store) -> None:
         for r in grp.itertuples(index=False):
             print(_s_est_line(r, ci.get((est, cond, r.gripper))))
         if len(grp) > 1:
-            total = first._replace(  # the instance counts are per gripper; the pairs add up
+            overall = ci.get((est, cond, "all"))
+            total = first._replace(  # empty G_gt: the (instance, gripper) pairs add up
                 gripper="all",
-                n_empty_G_gt=int(grp["n_empty_G_gt"].sum()),
-                n_in_s_est=int(grp["n_in_s_est"].sum()),
+                n_empty_G_gt=f"{int(grp['n_empty_G_gt'].sum())} pairs",
+                n_in_s_est=0 if overall is None else int(overall.n_instances),
             )
             print(_s_est_line(total, ci.get((est, cond, "all"))))
 
