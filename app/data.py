@@ -424,6 +424,7 @@ class InspectorData:
         """
 
         def compute() -> GraspSet:
+            from graspbench_core.protocol import candidate_seed
             from graspbench_core.sampling import sample_antipodal_grasps
 
             if self.store_path is not None:  # the runner's own candidate set: same grasp_id
@@ -449,7 +450,8 @@ class InspectorData:
                 self.mesh(mesh_source, obj_id),
                 self.gripper(gripper),
                 n_candidates=n,
-                seed=seed,
+                # the runner's per-set seed: the same candidates, so the same grasp ids
+                seed=candidate_seed(seed, mesh_source, gripper, obj_id),
                 mesh_source=f"{mesh_source}:obj_{obj_id:06d}",
                 collision_free=self.collision_free,
             )
@@ -465,6 +467,10 @@ class InspectorData:
             if isinstance(sampling, dict):
                 return bool(sampling.get("collision_free", False))
         return False
+
+    def sampling(self) -> tuple[int, int]:
+        """``(n_candidates, seed)`` of the candidate sets: the store's when it has them."""
+        return self._store_sampling()
 
     def _store_sampling(self) -> tuple[int, int]:
         """``(n_candidates, seed)``: the store's sampling settings when it has them."""

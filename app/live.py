@@ -13,13 +13,25 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
-from graspbench_core.results_schema import COLUMNS
+from graspbench_core.protocol import (
+    RowContext,
+    TrialSpec,
+    candidate_seed,
+    est_trials,
+    gt_trials,
+    library_successes,
+    library_trials,
+    missed_row,
+    settings_hash,
+    trial_row,
+)
+from graspbench_core.results_schema import COLUMNS, POSE_ERROR_COLUMNS
+from graspbench_core.store import eval_task_id, library_task_id
 
 from .data import WHAT_IF, InspectorData
-from .replay import TrialOutcome, TrialRequest
+from .replay import TrialRequest
 from .state import GraspOutcomes, Resolved
 from .trial_pool import TrialPool
 
@@ -33,91 +45,84 @@ def _condition(r: Resolved) -> str:
     return "gt->recon" if plan == "gt" else "recon->recon"
 
 
-def _result_float(out: TrialOutcome, name: str) -> float:
-    value = getattr(out.result, name, None) if out.result is not None else None
-    return float("nan") if value is None else float(value)
-
-
-def trial_row(
-    data: InspectorData,
-    r: Resolved,
-    out: TrialOutcome,
-    *,
-    stage: str,
-    grasp_id: int,
-    width_m: float,
-) -> dict[str, Any]:
-    """One results row (every column of the schema) for a live trial."""
+def row_context(data: InspectorData, r: Resolved, *, library: bool) -> RowContext:
+    """The shared columns of the rows of ``r``'s library task (``library``) or evaluation task,
+    with the runner's task ids, seeds and settings hash (:mod:`graspbench_core.protocol`)."""
     inst = r.instance
     assert inst is not None
     s = r.selection
     spec = data.gripper(s.gripper)
     info = data.dataset.info(inst.obj_id) if data.dataset is not None else None
+    settings = data.trial_settings(inst.obj_id)
+    _, seed = data.sampling()
+    common = dict(
+        obj_id=inst.obj_id,
+        gripper=s.gripper,
+        gripper_model_source=spec.model_source,
+        mesh_source=r.plan_mesh,
+        diameter_mm=info.diameter_mm if info is not None else float("nan"),
+        symmetric=bool(info is not None and info.is_symmetric),
+        settings_hash=settings_hash(settings),
+        seed=candidate_seed(seed, r.plan_mesh, s.gripper, inst.obj_id),
+        collision_free=data.collision_free,
+        object_mass_kg=float(settings.object_mass_kg),
+    )
+    if library:
+        tid = library_task_id(mesh_source=r.plan_mesh, gripper=s.gripper, obj_id=inst.obj_id)
+        return RowContext(task_id=tid, **common)
+    condition = _condition(r)
     errs = r.errors
-    library = stage == "library"
-    row: dict[str, Any] = {
-        "task_id": "live",
-        "stage": stage,
-        "condition": "" if library else _condition(r),
-        "estimator": "" if library else s.estimator,
-        "obj_id": inst.obj_id,
-        "gripper": s.gripper,
-        "gripper_model_source": spec.model_source,
-        "mesh_source": r.plan_mesh,
-        "est_mesh": "" if library else r.est_mesh,
-        "scene_id": -1 if library else inst.scene_id,
-        "im_id": -1 if library else inst.im_id,
-        "inst": -1 if library else inst.inst,
-        "grasp_id": grasp_id,
-        "outcome": out.outcome,
-        "phase": out.phase,
-        "n_steps": out.n_steps,
-        "sim_time_s": out.sim_time_s,
-        "wall_time_s": out.wall_time_s,
-        "error_reason": out.reason if out.outcome == "error" else "",
-        "reason": out.reason,
-        "slip_mm": _result_float(out, "displacement_m") * 1000.0,
-        "slip_deg": _result_float(out, "rotation_deg"),
-        "detected": True,
-        "collision_free": bool(data.collision_free),
-        "object_mass_kg": float(data.trial_settings(inst.obj_id).object_mass_kg),
-        "diameter_mm": info.diameter_mm if info is not None else float("nan"),
-        "symmetric": bool(
-            info is not None
-            and (len(info.symmetries_discrete) > 0 or len(info.symmetries_continuous) > 0)
+    return RowContext(
+        task_id=eval_task_id(
+            condition=condition,
+            estimator=s.estimator,
+            gripper=s.gripper,
+            scene_id=inst.scene_id,
+            im_id=inst.im_id,
+            obj_id=inst.obj_id,
+            inst=inst.inst,
         ),
-        "width_m": width_m,
-        "settings_hash": "live",
-        "seed": data.seed,
-    }
-    for col, attr in (
-        ("te_mm", "te_mm"),
-        ("re_deg", "re_deg"),
-        ("add_mm", "add_mm"),
-        ("adi_mm", "adi_mm"),
-        ("mssd_mm", "mssd_mm"),
-        ("mspd_px", "mspd_px"),
-    ):
-        row[col] = float("nan") if (library or errs is None) else float(getattr(errs, attr))
-    assert set(row) == set(COLUMNS), set(COLUMNS) ^ set(row)
-    return row
+        **common,
+        condition=condition,
+        estimator=s.estimator,
+        est_mesh=r.est_mesh,
+        scene_id=inst.scene_id,
+        im_id=inst.im_id,
+        inst=inst.inst,
+        pose_errors=()
+        if errs is None
+        else tuple((c, float(getattr(errs, c))) for c in POSE_ERROR_COLUMNS),
+        detected=r.T_c2o_est is not None,
+    )
+
+
+def _result_of(job: Any, protocol: str) -> Any:
+    """The trial's own result of a finished pool job (an ``error`` result when it raised)."""
+    if job.outcome is not None and job.outcome.result is not None:
+        return job.outcome.result
+    from graspbench_core.trial import TrialResult
+
+    return TrialResult(
+        outcome="error",
+        phase="spawn",
+        n_steps=0,
+        wall_time_s=0.0,
+        sim_time_s=0.0,
+        displacement_m=float("nan"),
+        rotation_deg=float("nan"),
+        n_fingers_in_contact=0,
+        reason=job.error or (job.outcome.reason if job.outcome else "") or "trial failed",
+        protocol=protocol,
+    )
 
 
 class LiveRows:
-    """Thread-safe accumulation of live result rows (one session)."""
+    """Thread-safe accumulation of the rows of the protocol runs of one session (a Run trial
+    click is an inspection, not a protocol trial: its settings may differ, so it adds none)."""
 
     def __init__(self) -> None:
-        self._rows: list[dict[str, Any]] = []
         self._frames: list[pd.DataFrame] = []
         self._lock = threading.Lock()
-
-    def add_trial(self, data: InspectorData, r: Resolved, out: TrialOutcome) -> None:
-        if r.instance is None or r.width_m is None or r.selection.estimator == WHAT_IF:
-            return
-        stage = "est" if r.selection.execute_at == "est" else "gt"
-        row = trial_row(data, r, out, stage=stage, grasp_id=r.selection.grasp, width_m=r.width_m)
-        with self._lock:
-            self._rows.append(row)
 
     def extend(self, rows: pd.DataFrame) -> None:
         with self._lock:
@@ -126,7 +131,7 @@ class LiveRows:
     def frame(self) -> pd.DataFrame:
         """Every row so far (the last row wins for a repeated trial)."""
         with self._lock:
-            parts = [*self._frames, pd.DataFrame(self._rows, columns=list(COLUMNS))]
+            parts = list(self._frames)
         parts = [p for p in parts if len(p)]
         if not parts:
             return pd.DataFrame(columns=list(COLUMNS))
@@ -144,66 +149,70 @@ def evaluate_candidates(
     progress: Callable[[int, int], None] | None = None,
     cancelled: Callable[[], bool] = lambda: False,
 ) -> tuple[pd.DataFrame, GraspOutcomes]:
-    """Every candidate of ``r`` at the canonical pose, the GT pose and (the GT successes, as
-    PROTOCOL.md's ``S_est``) the estimated pose. Returns the rows and the per-grasp outcomes."""
+    """The protocol's three stages for ``r``, as the batch runner runs them
+    (:mod:`graspbench_core.protocol`): every candidate at the canonical pose on the planning
+    mesh, **the library** (its successes) at the GT pose, exactly ``G_gt`` at the estimate.
+    Returns the rows (the runner's rows, but for timings) and the per-grasp outcomes."""
     if r.instance is None or r.grasps is None or r.poses is None:
         raise ValueError("nothing to evaluate: " + "; ".join(r.problems))
+    if r.selection.estimator == WHAT_IF:
+        raise ValueError("nothing to evaluate: a what-if pose is not an estimator's result")
     spec = data.gripper(r.selection.gripper)
-    phys = data.gt_mesh(r.instance.obj_id)
-    plan = data.mesh(r.plan_mesh, r.instance.obj_id)
+    meshes = {
+        "planning": data.mesh(r.plan_mesh, r.instance.obj_id),
+        "gt": data.gt_mesh(r.instance.obj_id),
+    }
+    keys = {"planning": f"plan:{r.plan_mesh}:{r.instance.obj_id}", "gt": f"gt:{r.instance.obj_id}"}
     g = r.grasps
-    n = len(g)
-    rows: list[dict[str, Any]] = []
-    outcomes = GraspOutcomes()
-    total = 3 * n
-    done = 0
-
     settings = data.trial_settings(r.instance.obj_id)
+    outcomes = GraspOutcomes()
+    rows: list[dict[str, Any]] = []
+    done, total = 0, len(g)
 
-    def run(stage: str, mesh: Any, T_w2o: np.ndarray, T_w2g: np.ndarray, i: int) -> Any:
-        req = TrialRequest(
-            spec=spec,
-            mesh=mesh,
-            T_w2o=T_w2o,
-            T_w2g=T_w2g,
-            width_m=float(g.width_m[i]),
-            mesh_key=f"{'plan' if stage == 'library' else 'gt'}:{r.plan_mesh}:{r.instance.obj_id}",
-            settings=settings,  # the batch runner's protocol: rows comparable with a store's
-        )
-        return pool.submit(req, interactive=False)  # never ahead of a Run trial click
-
-    eye = np.eye(4)
-    lib_jobs = [run("library", plan, eye, g.T_o2g[i], i) for i in range(n)]
-    gt_jobs = [
-        run("gt", phys, r.poses.T_w2o_gt, r.poses.T_w2o_gt @ g.T_o2g[i], i) for i in range(n)
-    ]
-    for stage, jobs in (("library", lib_jobs), ("gt", gt_jobs)):
-        for i, job in enumerate(jobs):
+    def run(plan: list[TrialSpec], ctx: RowContext) -> dict[int, str]:
+        """Submit a stage's plan to the pool (batch lane), wait, add its rows."""
+        nonlocal done
+        jobs = [
+            pool.submit(
+                TrialRequest(
+                    spec=spec,
+                    mesh=meshes[t.physical],
+                    T_w2o=t.T_w2o,
+                    T_w2g=t.T_w2g,
+                    width_m=t.width_m,
+                    mesh_key=keys[t.physical],
+                    settings=settings,  # the batch runner's protocol: the store's rows
+                ),
+                interactive=False,  # never ahead of a Run trial click
+            )
+            for t in plan
+        ]
+        out: dict[int, str] = {}
+        for t, job in zip(plan, jobs, strict=True):
             if cancelled():
-                for j in lib_jobs + gt_jobs:
+                for j in jobs:
                     j.cancel()
                 raise RuntimeError("cancelled")
             job.done.wait()
-            out = job.outcome or TrialOutcome("error", "", 0, 0.0, 0.0, reason=job.error or "")
-            rows.append(
-                trial_row(data, r, out, stage=stage, grasp_id=i, width_m=float(g.width_m[i]))
-            )
-            if stage == "gt":
-                outcomes.gt[i] = out.outcome
+            result = _result_of(job, settings.protocol)
+            rows.append(trial_row(ctx, t, result))
+            out[t.grasp_id] = str(result.outcome)
             done += 1
             if progress is not None:
                 progress(done, total)
-    est_ids = [i for i in range(n) if outcomes.gt.get(i) == "success"]
-    est_jobs = {
-        i: run("est", phys, r.poses.T_w2o_gt, r.poses.T_w2o_est @ g.T_o2g[i], i) for i in est_ids
-    }
-    total = 2 * n + len(est_ids)
-    for i, job in est_jobs.items():
-        job.done.wait()
-        out = job.outcome or TrialOutcome("error", "", 0, 0.0, 0.0, reason=job.error or "")
-        rows.append(trial_row(data, r, out, stage="est", grasp_id=i, width_m=float(g.width_m[i])))
-        outcomes.est[i] = out.outcome
-        done += 1
-        if progress is not None:
-            progress(done, total)
+        return out
+
+    library = run(library_trials(g), row_context(data, r, library=True))
+    outcomes.library = library
+    ids = library_successes(library)
+    total += len(ids)
+    eval_ctx = row_context(data, r, library=False)
+    outcomes.gt = run(gt_trials(g, ids, r.poses.T_w2o_gt), eval_ctx)
+    G_gt = library_successes(outcomes.gt)
+    T_w2o_est = r.poses.T_w2o_est if r.T_c2o_est is not None else None
+    total += len(G_gt)
+    outcomes.est = run(est_trials(g, G_gt, r.poses.T_w2o_gt, T_w2o_est), eval_ctx)
+    if T_w2o_est is None:
+        rows += [missed_row(eval_ctx, i, float(g.width_m[i])) for i in G_gt]
+        outcomes.est = dict.fromkeys(G_gt, "missed")
     return pd.DataFrame(rows, columns=list(COLUMNS)), outcomes

@@ -474,7 +474,6 @@ class ClientSession:
             o = self.outcomes_for(r)
             target = o.est if r.selection.execute_at == "est" else o.gt
             target[r.selection.grasp] = out.outcome
-            self.live.add_trial(self.data, r, out)
             self.trial_history.append((r, out.outcome))
             if r is self.resolved:
                 self._update_candidates(r)

@@ -214,8 +214,10 @@ def resolve(data: InspectorData, sel: Selection) -> Resolved:
 
 @dataclass
 class GraspOutcomes:
-    """Known outcomes per grasp id at the GT and at the executed (estimated) pose."""
+    """Known outcomes per grasp id: at the canonical pose (the library stage), at the GT and
+    at the executed (estimated) pose."""
 
+    library: dict[int, str] = field(default_factory=dict)
     gt: dict[int, str] = field(default_factory=dict)
     est: dict[int, str] = field(default_factory=dict)
 

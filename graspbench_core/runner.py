@@ -24,13 +24,9 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
-import dataclasses
 import functools
-import hashlib
-import json
 import logging
 import time
-import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +41,17 @@ from .bop.dataset import Instance
 from .config import ExperimentConfig, config_hash
 from .executors import ExecutorName, process_session, ray_session, run_tasks
 from .pose_errors import ModelErrorContext, compute_pose_errors
+from .protocol import (
+    RowContext,
+    candidate_seed,
+    est_trials,
+    gt_trials,
+    library_successes,
+    library_trials,
+    missed_row,
+    settings_hash,
+    trial_row,
+)
 from .results_schema import POSE_ERROR_COLUMNS, empty_rows
 from .store import ResultsStore, eval_task_id, library_task_id
 
@@ -59,12 +66,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-
-def _stable_seed(seed: int, *parts: object) -> int:
-    """A per-task seed from the config seed and the task's keys (stable across processes)."""
-    key = "/".join(str(p) for p in parts).encode("utf-8")
-    return int(np.random.SeedSequence([int(seed), zlib.crc32(key)]).generate_state(1)[0])
 
 
 @dataclass(frozen=True)
@@ -192,12 +193,6 @@ def _settings(overrides: tuple[tuple[str, Any], ...]):
     return replace(TrialSettings(), **dict(overrides))
 
 
-def _settings_hash(settings) -> str:
-    """Hash of every trial setting (the full set, defaults included), stored on each row."""
-    blob = json.dumps(dataclasses.asdict(settings), sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode("utf-8")).hexdigest()[:16]
-
-
 @functools.lru_cache(maxsize=16)
 def _load_grasps(path: str, mtime_ns: int, size: int):
     """A candidate set read once per worker (every part of a task needs it)."""
@@ -275,56 +270,34 @@ def _grasps(task: LibraryTask | EvalTask, mesh=None):
     return grasps
 
 
-def _base_row(task: LibraryTask | EvalTask, spec, settings) -> dict[str, Any]:
-    return {
-        "task_id": task.task_id,
-        "obj_id": task.obj_id,
-        "gripper": task.gripper,
-        "gripper_model_source": spec.model_source,
-        "mesh_source": task.mesh_source,
-        "diameter_mm": task.diameter_mm,
-        "symmetric": task.symmetric,
-        "settings_hash": _settings_hash(settings),
-        "seed": task.seed,
-        "detected": getattr(task, "detected", True),
-        "collision_free": task.collision_free,
-        "object_mass_kg": settings.object_mass_kg,
-    }
-
-
-def _trial_row(base: dict[str, Any], grasp_id: int, width_m: float, result) -> dict[str, Any]:
-    return {
-        **base,
-        "grasp_id": int(grasp_id),
-        "outcome": result.outcome,
-        "phase": result.phase,
-        "n_steps": int(result.n_steps),
-        "sim_time_s": float(result.sim_time_s),
-        "wall_time_s": float(result.wall_time_s),
-        "error_reason": result.reason if result.outcome == "error" else "",
-        "reason": result.reason,
-        "slip_mm": float(result.displacement_m) * 1000.0,
-        "slip_deg": float(result.rotation_deg),
-        "width_m": float(width_m),
-    }
-
-
-def _missed_row(base: dict[str, Any], grasp_id: int, width_m: float) -> dict[str, Any]:
-    """The est row of a ``G_gt`` grasp of an instance the estimator missed (no trial)."""
-    return {
-        **base,
-        "grasp_id": int(grasp_id),
-        "outcome": "missed",
-        "phase": "spawn",
-        "n_steps": 0,
-        "sim_time_s": 0.0,
-        "wall_time_s": 0.0,
-        "error_reason": "",
-        "reason": "the estimator has no estimate for this instance: nothing to execute",
-        "slip_mm": float("nan"),
-        "slip_deg": float("nan"),
-        "width_m": float(width_m),
-    }
+def _row_context(task: LibraryTask | EvalTask, spec, settings) -> RowContext:
+    """The columns every row of ``task`` shares."""
+    common = dict(
+        task_id=task.task_id,
+        obj_id=task.obj_id,
+        gripper=task.gripper,
+        gripper_model_source=spec.model_source,
+        mesh_source=task.mesh_source,
+        diameter_mm=task.diameter_mm,
+        symmetric=task.symmetric,
+        settings_hash=settings_hash(settings),
+        seed=task.seed,
+        collision_free=task.collision_free,
+        object_mass_kg=settings.object_mass_kg,
+    )
+    if isinstance(task, LibraryTask):
+        return RowContext(**common)
+    return RowContext(
+        **common,
+        condition=task.condition,
+        estimator=task.estimator,
+        est_mesh=task.est_mesh,
+        scene_id=task.scene_id,
+        im_id=task.im_id,
+        inst=task.inst,
+        pose_errors=task.pose_errors,
+        detected=task.detected,
+    )
 
 
 def sample_task_grasps(task: LibraryTask) -> int:
@@ -340,68 +313,39 @@ def execute_task(task: LibraryTask | EvalTask, ids: tuple[int, ...] | None = Non
     independent of the others, so the parts of a task give exactly the rows of the whole.
     The store is written by the runner, never by a worker.
     """
-    from . import stages
+    from .stages import run_trials
 
     spec = _gripper(task.gripper, task.grippers_dir)
     settings = _settings(task.trial_overrides)
-    base = _base_row(task, spec, settings)
-    nan_errors = dict.fromkeys(POSE_ERROR_COLUMNS, float("nan"))
+    ctx = _row_context(task, spec, settings)
     if isinstance(task, LibraryTask):
         mesh = _mesh(task.mesh_path)
         grasps = _grasps(task, mesh)
-        cand = np.arange(len(grasps)) if ids is None else np.asarray(ids, dtype=np.int64)
-        lib = stages.build_library(mesh, spec, grasps.select(cand), settings=settings)
-        base.update(condition="", estimator="", est_mesh="", scene_id=-1, im_id=-1, inst=-1)
-        base.update(nan_errors)
-        rows = [
-            {**_trial_row(base, i, grasps.width_m[i], r), "stage": "library"}
-            for i, r in zip(cand.tolist(), lib.results, strict=True)
-        ]
-        results = list(lib.results)
+        meshes = {"planning": mesh}
+        plan = library_trials(grasps, ids)
         if task.gt_mesh_path:  # a reconstruction's candidates on the actual (GT) object
-            on_gt = stages.build_library(
-                _mesh(task.gt_mesh_path), spec, grasps.select(cand), settings=settings
-            )
-            rows += [
-                {**_trial_row(base, i, grasps.width_m[i], r), "stage": "library_on_gt"}
-                for i, r in zip(cand.tolist(), on_gt.results, strict=True)
-            ]
-            results += on_gt.results
+            meshes["gt"] = _mesh(task.gt_mesh_path)
+            plan += library_trials(grasps, ids, on_gt=True)
+        results = run_trials(plan, spec, meshes, settings)
+        rows = [trial_row(ctx, t, r) for t, r in zip(plan, results, strict=True)]
     else:
-        mesh = _mesh(task.physical_mesh_path)
+        meshes = {"gt": _mesh(task.physical_mesh_path)}
         grasps = _grasps(task)
-        ids = np.asarray(task.grasp_ids if ids is None else ids, dtype=np.int64)
-        ev = stages.evaluate_instance(
-            grasps.select(ids),
-            np.asarray(task.T_w2c).reshape(4, 4),
-            np.asarray(task.T_c2o_gt).reshape(4, 4),
-            np.asarray(task.T_c2o_est).reshape(4, 4) if task.detected else None,
-            mesh,
-            spec,
-            library_ids=ids,
-            settings=settings,
+        T_w2c = np.asarray(task.T_w2c).reshape(4, 4)
+        T_w2o_gt = T_w2c @ np.asarray(task.T_c2o_gt).reshape(4, 4)
+        T_w2o_est = T_w2c @ np.asarray(task.T_c2o_est).reshape(4, 4) if task.detected else None
+        gt_plan = gt_trials(grasps, task.grasp_ids if ids is None else ids, T_w2o_gt)
+        gt_results = run_trials(gt_plan, spec, meshes, settings)
+        G_gt = library_successes(
+            {t.grasp_id: r.outcome for t, r in zip(gt_plan, gt_results, strict=True)}
         )
-        base.update(
-            condition=task.condition,
-            estimator=task.estimator,
-            est_mesh=task.est_mesh,
-            scene_id=task.scene_id,
-            im_id=task.im_id,
-            inst=task.inst,
-        )
-        base.update(dict(task.pose_errors))
-        rows = []
-        results = [*ev.gt_results, *ev.est_results]
-        for grasp_id, r in zip(ev.library_ids.tolist(), ev.gt_results, strict=True):
-            rows.append({**_trial_row(base, grasp_id, grasps.width_m[grasp_id], r), "stage": "gt"})
-        if ev.detected:
-            for grasp_id, r in zip(ev.G_gt.tolist(), ev.est_results, strict=True):
-                row = _trial_row(base, grasp_id, grasps.width_m[grasp_id], r)
-                rows.append({**row, "stage": "est"})
-        else:
-            for grasp_id in ev.G_gt.tolist():
-                row = _missed_row(base, grasp_id, grasps.width_m[grasp_id])
-                rows.append({**row, "stage": "est"})
+        est_plan = est_trials(grasps, G_gt, T_w2o_gt, T_w2o_est)
+        est_results = run_trials(est_plan, spec, meshes, settings)
+        results = [*gt_results, *est_results]
+        plan = [*gt_plan, *est_plan]
+        rows = [trial_row(ctx, t, r) for t, r in zip(plan, results, strict=True)]
+        if T_w2o_est is None:
+            rows += [missed_row(ctx, i, float(grasps.width_m[i])) for i in G_gt]
     return TaskOutput(
         rows=pd.DataFrame(rows) if rows else empty_rows(),
         n_trials=len(results),
@@ -440,7 +384,7 @@ def plan_library_tasks(cfg: ExperimentConfig, dataset: BopDataset) -> list[Libra
                         gripper=gripper,
                         grippers_dir=str(cfg.gripper_assets) if cfg.gripper_assets else None,
                         n_candidates=cfg.n_candidates,
-                        seed=_stable_seed(cfg.seed, source, gripper, obj_id),
+                        seed=candidate_seed(cfg.seed, source, gripper, obj_id),
                         grasps_path=str(_grasps_path(cfg.store, source, gripper, obj_id)),
                         trial_overrides=cfg.task_trial_overrides(obj_id),
                         diameter_mm=info.diameter_mm,
@@ -577,7 +521,7 @@ def plan_eval_tasks(
                     pose_errors=m.pose_errors,
                     diameter_mm=info.diameter_mm,
                     symmetric=info.is_symmetric,
-                    seed=_stable_seed(cfg.seed, *lib_key),
+                    seed=candidate_seed(cfg.seed, *lib_key),
                     trial_overrides=cfg.task_trial_overrides(inst.obj_id),
                     collision_free=cfg.collision_free,
                     detected=m.T_c2o_est is not None,

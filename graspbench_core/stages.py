@@ -9,6 +9,9 @@
   ``T_w2c @ T_c2o_gt`` -> ``S_est = |succeed at est| / |G_gt|``, keeping the linkage
   library id -> gt outcome -> est outcome.
 
+Both are built on the plans of :mod:`graspbench_core.protocol` (which trials a stage runs) and
+:func:`run_trials` (runs a plan); the batch runner and the inspector use the same plans.
+
 A trial that raises (it should not: bad inputs give ``error`` results) is recorded as ``error``
 with the exception text, and the batch goes on.
 """
@@ -24,10 +27,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from .grasps import GraspSet
 from .grippers import GripperSpec
+from .protocol import TrialSpec, est_trials, gt_trials, library_successes, library_trials
 from .transforms import check_transform
 from .trial import TrialResult, TrialSettings, run_trial
 
-__all__ = ["InstanceResult", "LibraryResult", "build_library", "evaluate_instance"]
+__all__ = ["InstanceResult", "LibraryResult", "build_library", "evaluate_instance", "run_trials"]
 
 log = logging.getLogger(__name__)
 
@@ -87,34 +91,36 @@ class InstanceResult:
         ]
 
 
-def _run_all(
+def run_trials(
+    specs: list[TrialSpec],
     gripper: GripperSpec,
-    mesh: trimesh.Trimesh,
-    T_w2o: NDArray[np.float64],
-    T_w2g: NDArray[np.float64],
-    widths: NDArray[np.float64],
+    meshes: dict[str, trimesh.Trimesh],
     settings: TrialSettings,
 ) -> list[TrialResult]:
+    """Run a plan in order, one result per spec; ``meshes`` maps ``spec.physical``
+    (``"planning"``, ``"gt"``) to the mesh of that physical object."""
     out = []
-    for k in range(len(widths)):
+    for k, spec in enumerate(specs):
         try:
-            out.append(run_trial(gripper, mesh, T_w2o, T_w2g[k], widths[k], settings=settings))
+            r = run_trial(
+                gripper, meshes[spec.physical], spec.T_w2o, spec.T_w2g, spec.width_m,
+                settings=settings,
+            )  # fmt: skip
         except Exception as exc:  # a batch goes on with the others
-            log.exception("trial %d failed", k)
-            out.append(
-                TrialResult(
-                    outcome="error",
-                    phase="spawn",
-                    n_steps=0,
-                    wall_time_s=0.0,
-                    sim_time_s=0.0,
-                    displacement_m=float("nan"),
-                    rotation_deg=float("nan"),
-                    n_fingers_in_contact=0,
-                    reason=f"{type(exc).__name__}: {exc}",
-                    protocol=settings.protocol,
-                )
+            log.exception("trial %d (%s, grasp %d) failed", k, spec.stage, spec.grasp_id)
+            r = TrialResult(
+                outcome="error",
+                phase="spawn",
+                n_steps=0,
+                wall_time_s=0.0,
+                sim_time_s=0.0,
+                displacement_m=float("nan"),
+                rotation_deg=float("nan"),
+                n_fingers_in_contact=0,
+                reason=f"{type(exc).__name__}: {exc}",
+                protocol=settings.protocol,
             )
+        out.append(r)
     return out
 
 
@@ -131,8 +137,8 @@ def build_library(
         raise ValueError(
             f"grasps: planned for gripper {grasps.gripper!r}, asked to run with {gripper.name!r}"
         )
-    results = _run_all(gripper, mesh, np.eye(4), grasps.T_o2g, grasps.width_m, settings)
-    ids = np.array([i for i, r in enumerate(results) if r.outcome == "success"], dtype=np.int64)
+    results = run_trials(library_trials(grasps), gripper, {"planning": mesh}, settings)
+    ids = np.array(library_successes({i: r.outcome for i, r in enumerate(results)}), dtype=np.int64)
     return LibraryResult(
         outcomes=tuple(r.outcome for r in results),
         phases=tuple(r.phase for r in results),
@@ -175,17 +181,15 @@ def evaluate_instance(
     )
     if len(ids) != len(library):
         raise ValueError(f"library_ids: expected {len(library)} ids, got {len(ids)}")
-    T_w2g_gt = np.matmul(T_w2o_gt, library.T_o2g)
-    gt = _run_all(gripper, mesh, T_w2o_gt, T_w2g_gt, library.width_m, settings)
+    meshes = {"gt": mesh}
+    gt = run_trials(gt_trials(library, range(len(library)), T_w2o_gt), gripper, meshes, settings)
     ok = np.array([r.outcome == "success" for r in gt], dtype=bool)
-    if T_w2o_est is None:
-        est: list[TrialResult] = []
-        est_outcomes = ("missed",) * int(ok.sum())
-    else:
-        T_w2g_est = np.matmul(T_w2o_est, library.T_o2g[ok])
-        # the physical object stays at its TRUE pose: only the gripper follows the estimate
-        est = _run_all(gripper, mesh, T_w2o_gt, T_w2g_est, library.width_m[ok], settings)
-        est_outcomes = tuple(r.outcome for r in est)
+    # the physical object stays at its TRUE pose: only the gripper follows the estimate
+    plan = est_trials(library, np.flatnonzero(ok).tolist(), T_w2o_gt, T_w2o_est)
+    est = run_trials(plan, gripper, meshes, settings)
+    est_outcomes = (
+        ("missed",) * int(ok.sum()) if T_w2o_est is None else tuple(r.outcome for r in est)
+    )
     return InstanceResult(
         library_ids=ids,
         gt_outcomes=tuple(r.outcome for r in gt),

@@ -81,6 +81,18 @@ def _direct(session: ClientSession):
     )
 
 
+def _select_a_grasp_that_closes(s: ClientSession, outcome: str | None = None) -> None:
+    """Select a candidate whose trial at the GT pose gets past the approach (unfiltered
+    candidates often end there as collisions, with a one-frame replay), and ends in
+    ``outcome`` when given."""
+    for k in range(len(s.resolved.grasps)):
+        s.select(grasp=k, execute_at="gt")
+        r = _direct(s)
+        if r.n_steps >= 50 and outcome in (None, r.outcome):  # >= 0.2 s simulated
+            return
+    pytest.fail(f"no candidate of the selection gets past the approach ({outcome or 'any'})")
+
+
 def test_live_trial_equals_direct_call_and_replays_to_the_end(data, pool) -> None:
     s = _session(data, pool)
     try:
@@ -122,9 +134,10 @@ def test_whole_lift_replays_the_lift_and_the_box_runs_the_batch_protocol(data, p
         batch = s.trial_request().settings
         assert batch == data.trial_settings() and batch.early_lift_end
         s.trial_panel.full_lift.value = True
-        # the cracker box of image 49 and the Franka hand: its first candidates hold
-        s.select(image=(49, 1), gripper="franka", grasp=0, execute_at="gt")
+        # the sugar box of image 49 and the Franka hand: a candidate that holds
+        s.select(image=(49, 1), gripper="franka", execute_at="gt")
         assert s.resolved.instance.obj_id == 3
+        _select_a_grasp_that_closes(s, outcome="success")
         job = s.run_trial()
         assert job.done.wait(60)
         assert job.outcome.outcome == _direct(s).outcome == "success"
@@ -195,16 +208,6 @@ def test_what_if_moves_the_red_object_and_updates_errors(data, pool) -> None:
         s.client.server.stop()
 
 
-def _select_a_grasp_that_closes(s: ClientSession) -> None:
-    """Select a candidate whose trial gets past the approach (unfiltered candidates often end
-    there as collisions, with a one-frame replay)."""
-    for k in range(len(s.resolved.grasps)):
-        s.select(grasp=k, execute_at="gt")
-        if _direct(s).n_steps >= 50:  # a replay of >= 0.2 s simulated
-            return
-    pytest.fail("no candidate of the selection gets past the approach")
-
-
 def test_leaving_mid_replay_frees_the_work(data, pool) -> None:
     s = _session(data, pool)
     try:
@@ -270,31 +273,74 @@ def test_export_writes_recording_and_page(data, pool, tmp_path: Path) -> None:
         s.client.server.stop()
 
 
-def test_evaluate_all_candidates_links_gt_and_est(data, pool) -> None:
+def test_evaluate_all_runs_the_protocol_plan(data, pool) -> None:
+    """Library on every candidate, the library (only) at the GT pose, exactly G_gt at the
+    estimate: the plan of graspbench_core.protocol, as the runner runs it."""
     s = _session(data, pool, charts=True)
     try:
         s.select(image=data.images[5])
         s.evaluate_all(wait=True)
         rows = s.live.frame()
         n = len(s.resolved.grasps)
-        assert (rows["stage"] == "library").sum() == n
-        assert (rows["stage"] == "gt").sum() == n
-        gt_ok = set(rows[(rows["stage"] == "gt") & (rows["outcome"] == "success")]["grasp_id"])
+        lib = rows[rows["stage"] == "library"]
+        assert sorted(lib["grasp_id"]) == list(range(n))
+        library = set(lib.loc[lib["outcome"] == "success", "grasp_id"])
+        gt = rows[rows["stage"] == "gt"]
+        assert set(gt["grasp_id"]) == library  # not every candidate
+        gt_ok = set(gt.loc[gt["outcome"] == "success", "grasp_id"])
         assert set(rows[rows["stage"] == "est"]["grasp_id"]) == gt_ok  # S_est's definition
         o = s.outcomes_for(s.resolved)
-        assert set(o.gt) == set(range(n))
-        # spot-check one gt outcome against a direct call
-        s.select(grasp=0, execute_at="gt")
-        assert o.gt[0] == _direct(s).outcome
-        # the side panel draws the live rows: one bar group per stage and outcome
+        assert set(o.gt) == library and set(o.library) == set(range(n))
+        if library:  # spot-check one gt outcome against a direct call
+            k = min(library)
+            s.select(grasp=k, execute_at="gt")
+            assert o.gt[k] == _direct(s).outcome
+        # the side panel draws the evaluation's rows
         plots = s.open_charts()
         bars = [t for t in plots.outcomes.figure.data if t.type == "bar"]
-        assert {tuple(t.x) for t in bars} == {("library", "gt", "est")} or len(gt_ok) == 0
         total = sum(int(np.sum(t.text)) for t in bars)
         assert total == len(rows)
     finally:
         s.close()
         s.client.server.stop()
+
+
+def test_runner_and_inspector_give_the_same_outcomes(tmp_path, pool, ycbv_dir, grippers_dir):
+    """One instance both ways: the runner into a store, the inspector's Evaluate without one:
+    the same candidates, the same per-grasp outcomes in every stage, the same S_gen and S_est."""
+    from graspbench_core.config import load_config
+    from graspbench_core.figures import s_est_table, s_gen_table
+    from graspbench_core.runner import run_experiment
+    from graspbench_core.store import ResultsStore
+
+    from .conftest import experiment_toml
+
+    cfg = load_config(
+        experiment_toml(
+            tmp_path / "one.toml", store=tmp_path / "store", objects=(2,), n_candidates=12, seed=0
+        )
+    )
+    run_experiment(cfg, executor="serial")
+    stored = ResultsStore.open(cfg.store, read_only=True).read(categorical=False)
+    d = InspectorData(ycbv_dir, results=[GDRNPP], grippers_dir=grippers_dir, n_candidates=12)
+    s = _session(d, pool)
+    try:
+        r = s.select(image=(54, 1), inst=0, gripper="franka", estimator="gdrnppso")
+        assert r.instance.obj_id == 2 and r.selection.condition == "gt->gt"
+        s.evaluate_all(wait=True)
+        live = s.live.frame()
+    finally:
+        s.close()
+        s.client.server.stop()
+    keys = ["task_id", "stage", "grasp_id"]
+    mine = stored[(stored["stage"] == "library") | (stored["scene_id"] == 54)]
+    cols = [*keys, "outcome", "phase", "n_steps", "reason", "width_m", "settings_hash", "seed"]
+    a = mine[cols].sort_values(keys).reset_index(drop=True)
+    b = live[cols].sort_values(keys).reset_index(drop=True)
+    assert len(a) > 12 and (a["stage"] == "est").any()
+    assert a.astype(str).equals(b.astype(str)), a.compare(b)
+    assert s_gen_table(mine)["s_gen"].tolist() == s_gen_table(live)["s_gen"].tolist()
+    assert s_est_table(mine)["s_est"].tolist() == s_est_table(live)["s_est"].tolist()
 
 
 def test_bad_dataset_page_still_builds(tmp_path: Path, pool) -> None:
@@ -365,16 +411,19 @@ def test_store_outcomes_are_shown_and_a_mismatch_is_flagged(
     # rows of a real evaluation, written to a store as the runner would
     s = _session(data, pool)
     try:
-        s.select(image=data.images[5], grasp=0)
+        s.select(image=data.images[5])
         s.evaluate_all(wait=True)
         rows = s.live.frame()
         sel = s.selection
+        n_gt = int((rows["stage"] == "gt").sum())
     finally:
         s.close()
         s.client.server.stop()
     rows = rows.assign(task_id="t1")
     # tamper one gt outcome so the live rerun disagrees with the store
-    i = rows.index[(rows["stage"] == "gt") & (rows["grasp_id"] == 0)][0]
+    assert n_gt > 0, "the selection has no library grasp to run at the GT pose"
+    k = int(rows.loc[rows["stage"] == "gt", "grasp_id"].min())
+    i = rows.index[(rows["stage"] == "gt") & (rows["grasp_id"] == k)][0]
     real = rows.loc[i, "outcome"]
     fake = "collision" if real != "collision" else "success"
     rows.loc[i, "outcome"] = fake
@@ -392,10 +441,10 @@ def test_store_outcomes_are_shown_and_a_mismatch_is_flagged(
     assert d2._store_sampling() == (data.n_candidates, data.seed)
     s2 = _session(d2, pool)
     try:
-        r = s2.select(**{k: getattr(sel, k) for k in ("image", "inst", "gripper")}, grasp=0)
+        r = s2.select(**{f: getattr(sel, f) for f in ("image", "inst", "gripper")}, grasp=k)
         assert len(r.grasps) == data.n_candidates
         o = s2.outcomes_for(r)
-        assert o.gt[0] == fake and len(o.gt) == data.n_candidates
+        assert o.gt[k] == fake and len(o.gt) == n_gt
         s2.select(execute_at="gt")
         job = s2.run_trial()
         assert job.done.wait(20)
