@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+import plotly.colors
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 from scipy import stats
@@ -895,6 +896,9 @@ def _mesh_source_s_gen(
         subplot_titles=[f"S_gen {_READING_TITLES[r]}" for r in readings],
         vertical_spacing=0.12,
     )
+    palette = plotly.colors.qualitative.Plotly
+    grippers = [g for g in table["gripper"].unique() if g != "all"]
+    colour = {g: palette[i % len(palette)] for i, g in enumerate(grippers)} | {"all": "black"}
     for row, reading in enumerate(readings, start=1):
         part = table[table["executed_on"] == reading]
         for gripper in part["gripper"].unique():
@@ -907,7 +911,7 @@ def _mesh_source_s_gen(
                     name="all grippers" if gripper == "all" else _display(gripper, labels),
                     legendgroup=str(gripper),
                     showlegend=row == 1,
-                    marker_color="black" if gripper == "all" else None,
+                    marker_color=colour[gripper],
                     hovertemplate=f"%{{x}}: mean S_gen %{{y:.2f}} ({reading})<extra></extra>",
                 ),
                 row=row,

@@ -118,12 +118,13 @@ def _print_s_est(store) -> None:
     print()
     print("S_est per estimator (mean over instances and grippers; 95 % bootstrap interval over")
     print("instances; missed instances count as 0 under missing=fail, empty G_gt is left out):")
-    head = f"{'estimator':<14}{'condition':<14}{'gripper':<16}{'instances':>10}{'detected':>10}"
+    w = max(12, *(len(str(e)) for e in counts["estimator"])) + 2
+    head = f"{'estimator':<{w}}{'condition':<14}{'gripper':<16}{'instances':>10}{'detected':>10}"
     print(head + f"{'missed':>14}{'empty G_gt':>12}{'in S_est':>10}  S_est [95 % CI]")
     for (est, cond), grp in counts.groupby(["estimator", "condition"], sort=True):
         first = next(grp.itertuples(index=False))
         for r in grp.itertuples(index=False):
-            print(_s_est_line(r, ci.get((est, cond, r.gripper))))
+            print(_s_est_line(r, ci.get((est, cond, r.gripper)), w))
         if len(grp) > 1:
             overall = ci.get((est, cond, "all"))
             total = first._replace(  # empty G_gt: the (instance, gripper) pairs add up
@@ -131,13 +132,13 @@ def _print_s_est(store) -> None:
                 n_empty_G_gt=f"{int(grp['n_empty_G_gt'].sum())} pairs",
                 n_in_s_est=0 if overall is None else int(overall.n_instances),
             )
-            print(_s_est_line(total, ci.get((est, cond, "all"))))
+            print(_s_est_line(total, ci.get((est, cond, "all")), w))
 
 
-def _s_est_line(r, ci) -> str:
+def _s_est_line(r, ci, w: int) -> str:
     missed = f"{r.n_missed} ({r.missing})"
     value = "-" if ci is None else f"{ci.mean_s_est:.2f} [{ci.ci_low:.2f}, {ci.ci_high:.2f}]"
     return (
-        f"{r.estimator:<14}{r.condition:<14}{r.gripper:<16}{r.n_instances:>10}{r.n_detected:>10}"
+        f"{r.estimator:<{w}}{r.condition:<14}{r.gripper:<16}{r.n_instances:>10}{r.n_detected:>10}"
         f"{missed:>14}{r.n_empty_G_gt:>12}{r.n_in_s_est:>10}  {value}"
     )
