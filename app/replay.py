@@ -26,6 +26,7 @@ import trimesh
 from numpy.typing import NDArray
 
 from graspbench_core.grippers import GripperSpec
+from graspbench_core.vocabulary import PHASES
 
 __all__ = [
     "PHASES",
@@ -41,8 +42,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-PHASES: tuple[str, ...] = ("spawn", "approach", "close", "lift", "hold")
-"""Trial phases in protocol order (as :data:`graspbench_core.trial.PHASES`)."""
 
 FRAME_RATE_HZ = 30.0
 """Rate the player sends frames at (the browser draws ~20 fps in software rendering)."""

@@ -17,13 +17,13 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from graspbench_core.figures import OUTCOME_COLORS
 from graspbench_core.transforms import (
     euler_xyz_deg_to_matrix,
     invert,
     make_transform,
     matrix_to_quat_wxyz,
 )
+from graspbench_core.vocabulary import OUTCOME_COLORS
 
 from .gripper_view import GripperDisplay
 

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from graspbench_core.bop import Instance
 from graspbench_core.grasps import GraspSet
 from graspbench_core.pose_errors import PoseErrors
+from graspbench_core.vocabulary import TRIAL_OUTCOMES
 
 from .data import WHAT_IF, InspectorData
 from .scene import ScenePoses, scene_poses, what_if_T_c2o
@@ -38,11 +39,7 @@ ExecuteAt = Literal["est", "gt"]
 
 FILTERS: tuple[str, ...] = (
     "all",
-    "success",
-    "slipped",
-    "no_contact",
-    "collision",
-    "error",
+    *TRIAL_OUTCOMES,
     "untested",
     "gt success -> est fail",
     "gt success -> est success",

@@ -1,10 +1,10 @@
 """Where tasks run: in this process (``serial``), in a local process pool (``process``) or on
 Ray (``ray``, a local instance by default or an existing cluster by address).
 
-Every executor takes a picklable ``fn(item) -> result`` and yields :class:`Outcome` values as tasks
-finish (unordered). A task that raises becomes an ``Outcome`` with ``error`` set and the others go
-on. A worker process that dies (segfault, OOM kill, ``os._exit``) is replaced and its tasks are
-retried once (``max_retries``); a task whose worker dies again is reported failed.
+Every executor takes a picklable ``fn(item) -> result`` and yields :class:`TaskOutcome` values
+as tasks finish (unordered). A task that raises becomes a ``TaskOutcome`` with ``error`` set and
+the others go on. A worker process that dies (segfault, OOM kill, ``os._exit``) is replaced and
+its tasks are retried once (``max_retries``); a task whose worker dies again is reported failed.
 
 Workers are long-lived: module-level caches in the worker (PyBullet worlds per object and
 gripper) survive from one task to the next.
@@ -30,7 +30,7 @@ from typing import Any, Generic, Literal, TypeVar
 __all__ = [
     "EXECUTORS",
     "ExecutorName",
-    "Outcome",
+    "TaskOutcome",
     "process_session",
     "ray_session",
     "run_tasks",
@@ -49,7 +49,7 @@ EXECUTORS: tuple[str, ...] = ("serial", "process", "ray")
 
 
 @dataclass(frozen=True)
-class Outcome(Generic[T, R]):
+class TaskOutcome(Generic[T, R]):
     """What became of one task."""
 
     item: T
@@ -68,10 +68,10 @@ def _call(fn: Callable[[T], R], item: T) -> tuple[R | None, str | None]:
         return None, traceback.format_exc()
 
 
-def _serial(fn: Callable[[T], R], items: list[T]) -> Iterator[Outcome[T, R]]:
+def _serial(fn: Callable[[T], R], items: list[T]) -> Iterator[TaskOutcome[T, R]]:
     for item in items:
         result, error = _call(fn, item)
-        yield Outcome(item, result, error)
+        yield TaskOutcome(item, result, error)
 
 
 class _ProcessPool:
@@ -129,7 +129,7 @@ def process_session(
 
 def _process(
     fn: Callable[[T], R], items: list[T], workers: int, max_retries: int
-) -> Iterator[Outcome[T, R]]:
+) -> Iterator[TaskOutcome[T, R]]:
     """A process pool that survives worker deaths.
 
     At most ``2 * workers`` tasks are in flight (each worker has the next one queued, so it never
@@ -167,7 +167,7 @@ def _process(
                             broken = True
                             continue
                         i = inflight.pop(fut)
-                        yield Outcome(items[i], *fut.result(), attempts[i])
+                        yield TaskOutcome(items[i], *fut.result(), attempts[i])
             finally:
                 if broken or holder is not _SESSION_POOL:
                     holder.discard(wait=not broken)
@@ -177,9 +177,9 @@ def _process(
             if broken:
                 for fut, i in inflight.items():
                     if fut.done() and fut.exception() is None:
-                        yield Outcome(items[i], *fut.result(), attempts[i])
+                        yield TaskOutcome(items[i], *fut.result(), attempts[i])
                     elif attempts[i] > max_retries:
-                        yield Outcome(
+                        yield TaskOutcome(
                             items[i], None, "worker process died (retried once)", attempts[i]
                         )
                     else:
@@ -199,7 +199,7 @@ def _ray(
     address: str | None,
     temp_dir: Path | None,
     max_retries: int,
-) -> Iterator[Outcome[T, R]]:
+) -> Iterator[TaskOutcome[T, R]]:
     try:
         import ray
     except ImportError as exc:  # pragma: no cover - ray is a declared dependency
@@ -222,7 +222,7 @@ def _ray_map(ray, fn, items, max_retries):
                 result, error = None, "worker process died (retried once)"
             except ray.exceptions.RayError as exc:
                 result, error = None, f"ray error: {exc}"
-            yield Outcome(items[i], result, error)
+            yield TaskOutcome(items[i], result, error)
 
 
 @contextlib.contextmanager
@@ -288,8 +288,8 @@ def run_tasks(
     address: str | None = None,
     temp_dir: Path | None = None,
     max_retries: int = 1,
-) -> Iterator[Outcome[T, R]]:
-    """Run ``fn`` over ``items`` and yield an :class:`Outcome` per item as each finishes.
+) -> Iterator[TaskOutcome[T, R]]:
+    """Run ``fn`` over ``items`` and yield an :class:`TaskOutcome` per item as each finishes.
 
     ``fn`` and the items must be picklable (module-level function, plain values) for ``process``
     and ``ray``. ``workers`` defaults to the number of CPUs. ``address`` joins a running Ray

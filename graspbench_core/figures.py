@@ -35,7 +35,7 @@ from plotly.subplots import make_subplots
 from scipy import stats
 
 from .grippers import GRIPPER_NAMES, gripper_facts
-from .results_schema import CONDITIONS, OUTCOMES, POSE_ERROR_COLUMNS
+from .results_schema import POSE_ERROR_COLUMNS
 from .statistics import (
     instance_correlation_table,
     instance_count_table,
@@ -43,6 +43,7 @@ from .statistics import (
     paired_comparison,
     s_est_ci_table,
 )
+from .vocabulary import CONDITIONS, OUTCOME_COLORS, OUTCOMES
 
 __all__ = [
     "INSTANCE_KEYS",
@@ -82,15 +83,6 @@ OUTCOME_SHARE_DEFINITION = (
 )
 """The one definition of an outcome share, used by every breakdown and written in the report."""
 
-OUTCOME_COLORS: dict[str, str] = {
-    "success": "#2ca02c",
-    "slipped": "#ff7f0e",
-    "no_contact": "#7f7f7f",
-    "collision": "#d62728",
-    "error": "#7b2cbf",
-    "missed": "#000000",
-}
-"""One colour per outcome, shared by every figure (and the inspector)."""
 
 SYMMETRY_COLORS: dict[bool, str] = {True: "#1f77b4", False: "#e377c2"}
 

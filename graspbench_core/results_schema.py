@@ -39,12 +39,22 @@ Row conventions (what the runner must write)
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Literal
 
 import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
+
+from .vocabulary import (
+    CONDITIONS,
+    OUTCOMES,
+    PHASES,
+    STAGES,
+    TRIAL_OUTCOMES,
+    Condition,
+    RowOutcome,
+    Stage,
+)
 
 __all__ = [
     "CATEGORICAL_COLUMNS",
@@ -64,23 +74,7 @@ __all__ = [
     "to_table",
 ]
 
-Stage = Literal["library", "library_on_gt", "gt", "est"]
-Condition = Literal["gt->gt", "gt->recon", "recon->recon"]
-Outcome = Literal["success", "slipped", "no_contact", "collision", "error", "missed"]
-
-STAGES: tuple[str, ...] = ("library", "library_on_gt", "gt", "est")
-"""Where a trial belongs: the grasp library, a reconstruction's candidates on the GT object,
-execution at the true pose, at the estimated pose."""
-CONDITIONS: tuple[str, ...] = ("gt->gt", "gt->recon", "recon->recon")
-"""Which mesh serves which purpose (``planned on -> pose estimated against``); see PROTOCOL.md."""
-TRIAL_OUTCOMES: tuple[str, ...] = ("success", "slipped", "no_contact", "collision", "error")
-"""What a simulated trial can end in (``graspbench_core.trial.OUTCOMES``)."""
-OUTCOMES: tuple[str, ...] = (*TRIAL_OUTCOMES, "missed")
-"""Row outcomes, in the order figures stack them: the trial outcomes, then ``missed`` (an est row
-of an instance the estimator did not detect: no trial was run)."""
-PHASES: tuple[str, ...] = ("spawn", "approach", "close", "lift", "hold")
-"""Trial phases in protocol order (``phase`` is the one the trial ended in); the same as
-``graspbench_core.trial.PHASES``."""
+Outcome = RowOutcome
 MODEL_SOURCES: tuple[str, ...] = ("real", "packaged", "approximate")
 """Where the gripper model came from (``GripperSpec.model_source``)."""
 POSE_ERROR_COLUMNS: tuple[str, ...] = ("te_mm", "re_deg", "add_mm", "adi_mm", "mssd_mm", "mspd_px")

@@ -81,6 +81,7 @@ from .meshes import mesh_content_hash, mesh_name
 from .physics_world import MOUNT_FORCE_N, PhysicsParams, PhysicsWorld
 from .tolerances import tol
 from .transforms import PosQuat, check_transform, compose_pq, invert_pq, pose_to_pybullet
+from .vocabulary import PHASES, TRIAL_OUTCOMES, Phase, TrialOutcomeName
 
 __all__ = [
     "OUTCOMES",
@@ -98,12 +99,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-Outcome = Literal["success", "slipped", "no_contact", "collision", "error"]
-Phase = Literal["spawn", "approach", "close", "lift", "hold"]
-OUTCOMES: tuple[str, ...] = ("success", "slipped", "no_contact", "collision", "error")
-"""Trial outcomes (same order as :data:`graspbench_core.results_schema.OUTCOMES`)."""
-PHASES: tuple[str, ...] = ("spawn", "approach", "close", "lift", "hold")
-"""Trial phases in protocol order."""
+Outcome = TrialOutcomeName
+OUTCOMES = TRIAL_OUTCOMES
+"""Trial outcomes (:data:`graspbench_core.vocabulary.TRIAL_OUTCOMES`)."""
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ import pandas as pd
 import plotly.graph_objects as go
 
 from graspbench_core import figures
-from graspbench_core.results_schema import OUTCOMES
+from graspbench_core.vocabulary import OUTCOME_COLORS, OUTCOMES
 
 from ..state import Resolved
 
@@ -49,7 +49,7 @@ def outcome_breakdown_figure(df: pd.DataFrame, *, obj_id: int, gripper: str) -> 
             x=table["stage"],
             y=table[f"share_{o}"],
             name=o,
-            marker_color=figures.OUTCOME_COLORS[o],
+            marker_color=OUTCOME_COLORS[o],
             text=table[f"n_{o}"],
         )
     fig.update_layout(

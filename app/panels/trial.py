@@ -6,7 +6,7 @@ import html
 from collections.abc import Callable
 from typing import Any
 
-from graspbench_core.figures import OUTCOME_COLORS
+from graspbench_core.vocabulary import OUTCOME_COLORS
 
 __all__ = ["SPEEDS", "TrialPanel", "outcome_html", "phase_html"]
 
