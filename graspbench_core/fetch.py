@@ -69,6 +69,7 @@ from pathlib import Path, PurePosixPath
 from typing import IO, Literal
 
 from . import __version__
+from .atomic import atomic_write_text
 from .grippers import GRIPPER_NAMES, GRIPPERS_ENV
 
 __all__ = [
@@ -246,9 +247,7 @@ def _read_meta(path: Path) -> dict:
 
 
 def _write_meta(path: Path, meta: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(meta, indent=1, sort_keys=True))
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(meta, indent=1, sort_keys=True))
 
 
 def _header_total(resp: http.client.HTTPResponse) -> int | None:

@@ -50,6 +50,7 @@ import pyarrow as pa
 import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
+from .atomic import atomic_write, fsync_folder
 from .results_schema import CATEGORICAL_COLUMNS, COLUMNS, OUTCOMES, SCHEMA, STAGES, to_table
 
 __all__ = [
@@ -149,30 +150,14 @@ def _task_id_from_filename(name: str) -> str:
     return unquote(name[len(_PREFIX) : -len(_SUFFIX)])
 
 
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def _tmp_name() -> str:
     return f"{_TMP_PREFIX}{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex}"
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.parent / _tmp_name()
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
+    data = text.encode("utf-8")
+    tmp = path.parent / _tmp_name()  # the store's own temp naming: _clean_temp knows it
+    atomic_write(path, lambda fh: fh.write(data), tmp_path=tmp, fsync_dir=True)
 
 
 @dataclass(frozen=True)
@@ -296,7 +281,7 @@ class ResultsStore:
             created = False
         finally:
             tmp.unlink(missing_ok=True)
-        _fsync_dir(meta_path.parent)
+        fsync_folder(meta_path.parent)
         return created
 
     @staticmethod
@@ -473,17 +458,12 @@ class ResultsStore:
                 "graspbench.config_hash": self._meta["config_hashes"][-1],
             }
         )
-        tmp = self.tasks_dir / _tmp_name()
-        try:
-            with open(tmp, "wb") as fh:
-                pq.write_table(table, fh, compression="zstd")
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, final)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-        _fsync_dir(self.tasks_dir)
+        atomic_write(
+            final,
+            lambda fh: pq.write_table(table, fh, compression="zstd"),
+            tmp_path=self.tasks_dir / _tmp_name(),
+            fsync_dir=True,
+        )
         log.debug("committed task %s (%d rows)", task_id, table.num_rows)
         return final
 
@@ -682,7 +662,7 @@ class ResultsStore:
         todo = [p for p in loose if _task_id_from_filename(p.name) not in covered]
         if len(todo) < min_tasks:
             if leftovers:
-                _fsync_dir(self.tasks_dir)
+                fsync_folder(self.tasks_dir)
             return 0
         merged = 0
         batch: list[tuple[str, Path, pa.Table]] = []
@@ -708,20 +688,15 @@ class ResultsStore:
         table = table.replace_schema_metadata({_META_TASK_IDS: json.dumps(ids).encode("utf-8")})
         name = f"{_SEG_PREFIX}{time.strftime('%Y%m%dT%H%M%S', time.gmtime())}-{uuid.uuid4().hex}"
         final = self.segments_dir / (name + _SUFFIX)
-        tmp = self.segments_dir / _tmp_name()
-        try:
-            with open(tmp, "wb") as fh:
-                pq.write_table(table, fh, compression="zstd", row_group_size=1 << 20)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, final)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-        _fsync_dir(self.segments_dir)
+        atomic_write(
+            final,
+            lambda fh: pq.write_table(table, fh, compression="zstd", row_group_size=1 << 20),
+            tmp_path=self.segments_dir / _tmp_name(),
+            fsync_dir=True,
+        )
         for _, path, _ in batch:
             path.unlink(missing_ok=True)
-        _fsync_dir(self.tasks_dir)
+        fsync_folder(self.tasks_dir)
         return len(batch)
 
     def recent_task_rate(self, *, window_s: float = 600.0) -> float:
