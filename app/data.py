@@ -28,7 +28,7 @@ from graspbench_core.bop import BopDataset, Estimate, Instance, match_estimates
 from graspbench_core.bop.dataset import find_model_file
 from graspbench_core.bop.results import parse_results_name, read_results_lenient
 from graspbench_core.demo.reconstructions import METHODS
-from graspbench_core.grasps import GraspSet
+from graspbench_core.grasps import GraspSet, reuse_problem, store_candidates_path
 from graspbench_core.grippers import GRIPPER_NAMES, GripperSpec, get_gripper
 from graspbench_core.meshes import load_object_mesh
 from graspbench_core.pose_errors import ModelErrorContext, PoseErrors, compute_pose_errors
@@ -428,22 +428,17 @@ class InspectorData:
             from graspbench_core.sampling import sample_antipodal_grasps
 
             if self.store_path is not None:  # the runner's own candidate set: same grasp_id
-                cached = (
-                    self.store_path / "grasps" / mesh_source / gripper / f"obj_{obj_id:06d}.npz"
-                )
+                cached = store_candidates_path(self.store_path, mesh_source, gripper, obj_id)
                 if cached.is_file():
                     grasps = GraspSet.load(cached)
-                    spec = self.gripper(gripper)
-                    if (grasps.gripper_model_source, grasps.gripper_urdf_hash) == (
-                        spec.model_source,
-                        spec.urdf_hash,
-                    ):
+                    why = reuse_problem(
+                        grasps, self.gripper(gripper), collision_free=self.collision_free
+                    )
+                    if not why:
                         return grasps
                     self.add_problem(
-                        f"{cached}: sampled for another {gripper} model "
-                        f"({grasps.gripper_model_source or 'unknown'}) than the inspector's "
-                        f"({spec.model_source}); candidates are sampled anew, so their ids "
-                        "do not match the store's rows"
+                        f"{cached}: {why}; candidates are sampled anew, so their ids do not "
+                        "match the store's rows"
                     )
             n, seed = self._store_sampling()
             return sample_antipodal_grasps(

@@ -46,7 +46,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from .atomic import atomic_write_bytes
 
-__all__ = ["GRASPSET_FORMAT", "GRASPSET_FORMAT_VERSION", "GraspSet", "load_grasps", "save_grasps"]
+__all__ = [
+    "GRASPSET_FORMAT",
+    "GRASPSET_FORMAT_VERSION",
+    "GraspSet",
+    "load_grasps",
+    "reuse_problem",
+    "save_grasps",
+    "store_candidates_path",
+]
 
 GRASPSET_FORMAT = "graspbench.GraspSet"
 """Value of the ``format`` key of a grasp-set ``.npz`` file."""
@@ -330,3 +338,32 @@ def load_grasps(path: str | Path) -> GraspSet:
         counts={k: int(v) for k, v in _json_key(data, "counts_json", path).items()},
         **model,
     )
+
+
+def store_candidates_path(store_root: Path, mesh_source: str, gripper: str, obj_id: int) -> Path:
+    """Where a results store caches the candidate set of one (mesh source, gripper, object)."""
+    return Path(store_root) / "grasps" / mesh_source / gripper / f"obj_{obj_id:06d}.npz"
+
+
+def reuse_problem(grasps: GraspSet, spec: Any, *, collision_free: bool | None = None) -> str:
+    """Why a cached candidate set must not be reused for gripper ``spec`` ('' when it may).
+
+    It may only for the gripper model it was sampled for (name, model source, URDF hash) and,
+    when ``collision_free`` is given, with the same collision filter (sets written before the
+    option were filtered).
+    """
+    have = (grasps.gripper, grasps.gripper_model_source, grasps.gripper_urdf_hash)
+    want = (spec.name, spec.model_source, spec.urdf_hash)
+    if have != want:
+        return (
+            f"was sampled for gripper model {have[0]} ({have[1] or 'unknown model'}, URDF hash "
+            f"{have[2] or 'unknown'}), this run uses {want[0]} ({want[1]}, URDF hash "
+            f"{want[2]}, {spec.urdf_path})"
+        )
+    if collision_free is not None:
+        filtered = bool(grasps.params.get("collision_free", True))
+        if filtered != collision_free:
+            got = "collision-free" if filtered else "unfiltered"
+            asked = "collision-free" if collision_free else "unfiltered (the paper's)"
+            return f"is {got}, this run asks for {asked} candidates"
+    return ""

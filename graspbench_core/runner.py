@@ -40,6 +40,7 @@ from .bop import BopDataset, match_estimates, read_results
 from .bop.dataset import Instance
 from .config import ExperimentConfig, config_hash
 from .executors import ExecutorName, process_session, ray_session, run_tasks
+from .grasps import reuse_problem, store_candidates_path
 from .pose_errors import ModelErrorContext, compute_pose_errors
 from .protocol import (
     RowContext,
@@ -201,31 +202,6 @@ def _load_grasps(path: str, mtime_ns: int, size: int):
     return GraspSet.load(path)
 
 
-def _check_same_candidates(grasps, collision_free: bool, path: Path) -> None:
-    """A cached candidate set is reused only when it was sampled with the same filter."""
-    have = bool(grasps.params.get("collision_free", True))  # sets before the option: filtered
-    if have != collision_free:
-        want = "collision-free" if collision_free else "unfiltered (the paper's)"
-        got = "collision-free" if have else "unfiltered"
-        raise ValueError(
-            f"{path}: cached candidate set is {got}, this run asks for {want} candidates; use "
-            "another store, or delete the file to sample it again"
-        )
-
-
-def _check_same_gripper_model(grasps, spec, path: Path) -> None:
-    """A cached candidate set is reused only for the gripper model it was sampled for."""
-    have = (grasps.gripper, grasps.gripper_model_source, grasps.gripper_urdf_hash)
-    want = (spec.name, spec.model_source, spec.urdf_hash)
-    if have != want:
-        raise ValueError(
-            f"{path}: cached candidate set was sampled for gripper model {have[0]} "
-            f"({have[1] or 'unknown model'}, URDF hash {have[2] or 'unknown'}), this run uses "
-            f"{want[0]} ({want[1]}, URDF hash {want[2]}, {spec.urdf_path}); use another store, "
-            "or delete the file to sample it again"
-        )
-
-
 def _grasps(task: LibraryTask | EvalTask, mesh=None):
     from .grasps import GraspSet
     from .meshes import mesh_content_hash
@@ -235,8 +211,13 @@ def _grasps(task: LibraryTask | EvalTask, mesh=None):
     if path.is_file():
         st = path.stat()  # the key changes if the file is ever replaced
         grasps = _load_grasps(str(path), st.st_mtime_ns, st.st_size)
-        _check_same_gripper_model(grasps, _gripper(task.gripper, task.grippers_dir), path)
-        _check_same_candidates(grasps, task.collision_free, path)
+        spec = _gripper(task.gripper, task.grippers_dir)
+        why = reuse_problem(grasps, spec, collision_free=task.collision_free)
+        if why:
+            raise ValueError(
+                f"{path}: cached candidate set {why}; use another store, or delete the file to "
+                "sample it again"
+            )
         return grasps
     if not isinstance(task, LibraryTask):
         raise FileNotFoundError(f"{path}: candidate set of the library task not found")
@@ -356,10 +337,6 @@ def execute_task(task: LibraryTask | EvalTask, ids: tuple[int, ...] | None = Non
 # ------------------------------------------------------------------------------- planning
 
 
-def _grasps_path(store_root: Path, mesh_source: str, gripper: str, obj_id: int) -> Path:
-    return store_root / "grasps" / mesh_source / gripper / f"obj_{obj_id:06d}.npz"
-
-
 def _planning_sources(cfg: ExperimentConfig) -> list[str]:
     """Mesh sources whose libraries the evaluations need (``gt`` always, for ``S_gen``)."""
     needed = ["gt"] + [e.planned_on for e in cfg.evaluations()]
@@ -385,7 +362,7 @@ def plan_library_tasks(cfg: ExperimentConfig, dataset: BopDataset) -> list[Libra
                         grippers_dir=str(cfg.gripper_assets) if cfg.gripper_assets else None,
                         n_candidates=cfg.n_candidates,
                         seed=candidate_seed(cfg.seed, source, gripper, obj_id),
-                        grasps_path=str(_grasps_path(cfg.store, source, gripper, obj_id)),
+                        grasps_path=str(store_candidates_path(cfg.store, source, gripper, obj_id)),
                         trial_overrides=cfg.task_trial_overrides(obj_id),
                         diameter_mm=info.diameter_mm,
                         symmetric=info.is_symmetric,
@@ -516,7 +493,7 @@ def plan_eval_tasks(
                     T_w2c=_flat(inst.T_w2c),
                     T_c2o_gt=_flat(inst.T_c2o_gt),
                     T_c2o_est=_flat(inst.T_c2o_gt if m.T_c2o_est is None else m.T_c2o_est),
-                    grasps_path=str(_grasps_path(cfg.store, *lib_key)),
+                    grasps_path=str(store_candidates_path(cfg.store, *lib_key)),
                     grasp_ids=library_successes.get(lib_key, ()),
                     pose_errors=m.pose_errors,
                     diameter_mm=info.diameter_mm,

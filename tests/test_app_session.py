@@ -480,4 +480,4 @@ def test_a_store_candidate_set_of_another_gripper_model_is_not_used(
     again = d2.grasps("gt", "franka", obj_id)
     assert again.gripper_model_source == "real"
     np.testing.assert_array_equal(again.T_o2g, own.T_o2g)
-    assert any("sampled for another franka model (approximate)" in p for p in d2.problems)
+    assert any("sampled for gripper model franka (approximate" in p for p in d2.problems)
