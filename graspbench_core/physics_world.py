@@ -218,12 +218,18 @@ def _write_obj_hulls(path: Path, hulls: list[trimesh.Trimesh]) -> None:
 
 @dataclass(frozen=True)
 class PhysicsParams:
-    """Engine and object parameters a world is built with (part of its identity)."""
+    """Engine and object parameters a world is built with (part of its identity). The defaults
+    are the protocol's (PROTOCOL.md, "One trial"); :class:`~graspbench_core.trial.TrialSettings`
+    takes its physics defaults from here."""
 
     time_step_s: float = 1.0 / 240.0
+    """Physics time step (s)."""
     solver_iterations: int = 100
+    """PyBullet solver iterations per step."""
     object_mass_kg: float = 0.2
+    """Mass of the object (kg): a typical YCB-V object, the same for every object."""
     object_friction: float = 0.5
+    """Lateral friction coefficient of the object."""
 
 
 _FLUSH_POS_M = np.array([1.0e3, 1.0e3, 1.0e3])

@@ -108,13 +108,14 @@ OUTCOMES = TRIAL_OUTCOMES
 class TrialSettings:
     """Every parameter of a trial (defaults: PROTOCOL.md and the paper's code)."""
 
-    time_step_s: float = 1.0 / 240.0
+    # the physics defaults live in one place: PhysicsParams
+    time_step_s: float = PhysicsParams.time_step_s
     """Physics time step."""
-    solver_iterations: int = 100
+    solver_iterations: int = PhysicsParams.solver_iterations
     """PyBullet solver iterations per step."""
-    object_friction: float = 0.5
+    object_friction: float = PhysicsParams.object_friction
     """Lateral friction coefficient of the object (the gripper's links have 1.0)."""
-    object_mass_kg: float = 0.2
+    object_mass_kg: float = PhysicsParams.object_mass_kg
     """Mass of the object."""
     gravity_m_s2: float = -9.81
     """Gravity along world z, switched on for the lift."""
