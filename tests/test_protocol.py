@@ -341,3 +341,20 @@ def test_an_object_without_candidates_has_s_gen_zero(tmp_path, shared_data):
     figs = {f.name: f for f in all_figures(rows, no_candidates=[("gt", "wsg_32", 2)])}
     assert "count as 0" in figs["gripper_mean_s_gen"].figure.layout.title.text
     assert "paper's candidates" in figs["gripper_s_gen"].figure.layout.title.text
+
+
+def test_public_api_is_re_exported_lazily():
+    import subprocess
+    import sys
+
+    import graspbench_core
+    from graspbench_core import protocol, trial
+
+    for name in graspbench_core.__all__:
+        assert getattr(graspbench_core, name) is not None, name
+    assert graspbench_core.run_trial is trial.run_trial
+    assert graspbench_core.library_trials is protocol.library_trials
+    # importing the package alone does not load the physics engine
+    code = "import sys, graspbench_core; print('pybullet' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
