@@ -37,7 +37,7 @@ import numpy as np
 import pandas as pd
 
 from graspbench_core.config import load_config
-from graspbench_core.figures import s_est_table, s_gen_table
+from graspbench_core.metrics import s_est_table, s_gen_table
 from graspbench_core.runner import run_experiment
 from graspbench_core.statistics import bootstrap_mean_ci, paired_comparison, s_est_ci_table
 from graspbench_core.store import ResultsStore

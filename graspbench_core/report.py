@@ -18,7 +18,8 @@ from plotly.offline import get_plotlyjs
 
 from . import __version__
 from .atomic import atomic_write_bytes
-from .figures import OUTCOME_SHARE_DEFINITION, FigureResult, all_figures, candidate_sets
+from .figures import FigureResult, all_figures
+from .metrics import OUTCOME_SHARE_DEFINITION, candidate_sets
 from .results_schema import OUTCOMES, STAGES
 from .store import ResultsStore
 

@@ -10,7 +10,7 @@ one instance share its pose error, so they are not independent draws:
 - Correlations with the pose errors use one point per (instance, estimator): ``S_est`` averaged
   over the grippers (the grippers of one instance share one pose error).
 
-Every function takes :func:`graspbench_core.figures.s_est_table`'s output (one row per
+Every function takes :func:`graspbench_core.metrics.s_est_table`'s output (one row per
 instance, gripper, estimator and condition, with ``s_est`` NaN for an empty ``G_gt``).
 """
 

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import plotly.graph_objects as go
 
-from graspbench_core import figures
+from graspbench_core import figures, metrics
 from graspbench_core.vocabulary import OUTCOME_COLORS, OUTCOMES
 
 from ..state import Resolved
@@ -40,7 +40,7 @@ def outcome_breakdown_figure(df: pd.DataFrame, *, obj_id: int, gripper: str) -> 
     sub = df[(df["obj_id"] == obj_id) & (df["gripper"].astype(str) == gripper)]
     if sub.empty:
         return _empty(title, "no trials for this object and gripper yet")
-    table = figures.outcome_table(sub, by=["stage"])
+    table = metrics.outcome_table(sub, by=["stage"])
     order = {s: i for i, s in enumerate(("library", "gt", "est"))}
     table = table.sort_values("stage", key=lambda s: s.map(order))
     fig = go.Figure()
@@ -65,7 +65,7 @@ def s_est_figure(
     title = f"S_est vs {figures.POSE_ERROR_LABELS.get(metric, metric)}"
     if df is None or df.empty or not df["stage"].isin(["gt", "est"]).any():
         return _empty(title, "needs gt and est trials (a store, or Evaluate)")
-    table = figures.s_est_table(df)
+    table = metrics.s_est_table(df)
     scatter = getattr(figures, "s_est_scatter_figure", None)
     if scatter is not None:
         fig = scatter(table, metric=metric, gripper=gripper, highlight=highlight)
@@ -90,7 +90,7 @@ def s_gen_figure(df: pd.DataFrame, *, obj_id: int) -> go.Figure:
     title = f"S_gen per gripper, object {obj_id}"
     if df is None or df.empty or not (df["stage"] == "library").any():
         return _empty(title, "needs library trials (a store, or Evaluate)")
-    table = figures.s_gen_table(df)
+    table = metrics.s_gen_table(df)
     table = table[table["obj_id"] == obj_id]
     if table.empty:
         return _empty(title, "no library trials for this object yet")
@@ -187,7 +187,7 @@ class PlotsPanel:
 
 
 def _store_worst(df: pd.DataFrame) -> list[tuple[str, tuple[int, int, int]]]:
-    table = figures.s_est_table(df)
+    table = metrics.s_est_table(df)
     table = table[np.isfinite(table["s_est"].astype(float))].sort_values("s_est").head(30)
     return [
         (

@@ -33,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print the one-line comparison."""
-    from ..figures import s_est_table
+    from ..metrics import s_est_table
     from ..statistics import paired_comparison
     from ..store import ResultsStore
 

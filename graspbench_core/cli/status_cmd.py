@@ -93,7 +93,7 @@ def _s_est_tables(store):
     """The instance counts and the S_est intervals per (estimator, condition[, gripper])."""
     import pandas as pd
 
-    from ..figures import s_est_table
+    from ..metrics import s_est_table
     from ..statistics import instance_count_table, s_est_ci_table
 
     rows = store.read(where={"stage": ["gt", "est"]}, categorical=False)
