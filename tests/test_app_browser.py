@@ -36,7 +36,9 @@ ARGS = [
     "--use-angle=swiftshader",
     "--enable-unsafe-swiftshader",
 ]
-GRIPPER = "robotiq_2f_85"
+GRIPPER = "robotiq_3f"
+"""On the demo's first instance (a pitcher base) the paper's unfiltered candidates of the narrow
+parallel grippers all collide; the Robotiq 3F has grasps that hold and grasps that collide."""
 
 
 def _free_port() -> int:
@@ -321,7 +323,7 @@ def test_screenshot_shows_green_gt_and_red_estimate(demo_server, browser, tmp_pa
 
 
 def test_two_pages_get_independent_trials(demo_server, demo_data, browser):
-    sel = _default_selection(demo_data)
+    sel = _default_selection(demo_data, gripper=GRIPPER)
     outcomes: dict[str, int] = {}
     for g in range(60):
         outcomes.setdefault(_direct(demo_data, sel.with_(grasp=g)).outcome, g)
@@ -333,6 +335,8 @@ def test_two_pages_get_independent_trials(demo_server, demo_data, browser):
     a, b = _open(browser, demo_server, small=True), _open(browser, demo_server, small=True)
     t1 = time.perf_counter()
     for page, g in ((a, ga), (b, gb)):
+        _choose(page, "Gripper", GRIPPER)
+        page.get_by_text(re.compile(r"grasp \*?\*?0\*?\*? of")).first.wait_for(timeout=30_000)
         _set_number(page, "Grasp", g)
         page.get_by_text(f"grasp {g} of", exact=False).first.wait_for(timeout=30_000)
     _settle(a, min_fps=4)
