@@ -13,6 +13,8 @@ clients asking for the same thing compute it once.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import logging
 import re
 import threading
@@ -183,6 +185,11 @@ class InspectorData:
         self.store_path = Path(store) if store is not None else None
         if self.store_path is not None:
             self._load_store(self.store_path)
+        self._results_lock = threading.Lock()
+        self._cache_store: Any = None
+        self._cache_rows: Any = None
+        self.rows_version = 0
+        """Bumped whenever :meth:`record_rows` adds rows (sessions refresh their outcomes)."""
         self.worst = WorstCases(self)
 
     # ---- problems -------------------------------------------------------------------------
@@ -280,6 +287,77 @@ class InspectorData:
         except Exception as exc:  # any failure is shown, the app stays usable
             self.add_problem(f"store {path}: {exc}")
             self.store_rows = None
+
+    # ---- the results every page sees --------------------------------------------------------
+    def results_cache_path(self) -> Path:
+        """Without ``--store``: the shared results cache of this dataset and these settings, a
+        results store under the per-user cache (kept across reloads and server restarts)."""
+        from graspbench_core.cache import cache_dir
+        from graspbench_core.protocol import settings_hash
+        from graspbench_core.store import STORE_VERSION
+
+        key = json.dumps(
+            {
+                "dataset": str(self.dataset_root.resolve()),
+                "n_candidates": self.n_candidates,
+                "seed": self.seed,
+                "collision_free": self.collision_free,
+                "trial": settings_hash(self.trial_settings()),
+                "store_version": STORE_VERSION,
+            },
+            sort_keys=True,
+        )
+        digest = hashlib.sha256(key.encode("utf-8")).hexdigest()[:16]
+        return cache_dir("inspector-results") / f"{self.dataset_root.name}-{digest}"
+
+    def _results_cache(self) -> Any:
+        from graspbench_core.store import ResultsStore
+
+        if self._cache_store is None:
+            path = self.results_cache_path()
+            self._cache_store = ResultsStore.open(
+                path,
+                config_hash=path.name.rsplit("-", 1)[-1],
+                settings={
+                    "sampling": {
+                        "n_candidates": self.n_candidates,
+                        "seed": self.seed,
+                        "collision_free": self.collision_free,
+                    },
+                    "trial": {},
+                    "source": "graspbench inspector (Evaluate all)",
+                },
+            )
+        return self._cache_store
+
+    def known_rows(self) -> Any:
+        """The results rows the pages show: the store's with ``--store``, else the shared
+        results cache's (every tab's and every earlier server's evaluations); None if none."""
+        if self.store_path is not None:
+            return self.store_rows
+        with self._results_lock:
+            if self._cache_rows is None:
+                try:
+                    rows = self._results_cache().read()
+                except Exception as exc:  # a broken cache must not break the page
+                    self.add_problem(f"results cache {self.results_cache_path()}: {exc}")
+                    return None
+                self._cache_rows = rows if len(rows) else None
+            return self._cache_rows
+
+    def record_rows(self, rows: Any) -> None:
+        """Keep an evaluation's rows in the shared results cache (not with ``--store``: the
+        store is the truth and is only written by the runner). A task already cached is
+        replaced (an evaluation task) or kept (a library task: the same trials)."""
+        if self.store_path is not None or rows is None or not len(rows):
+            return
+        with self._results_lock:
+            store = self._results_cache()
+            for task_id, part in rows.groupby("task_id", sort=False, observed=True):
+                kind = "skip" if str(task_id).startswith("library/") else "replace"
+                store.write_task(str(task_id), part, if_exists=kind)
+            self._cache_rows = None
+            self.rows_version += 1
 
     # ---- queries --------------------------------------------------------------------------
     def gripper_names(self) -> list[str]:

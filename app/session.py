@@ -79,6 +79,9 @@ class ClientSession:
         self._lock = threading.RLock()
         self._closed = False
         self.outcomes: dict[tuple[object, ...], GraspOutcomes] = {}
+        self._outcomes_version: dict[tuple[object, ...], int] = {}
+        self._clicked: dict[tuple[object, ...], dict[tuple[str, int], str]] = {}
+        """This page's Run trial outcomes per selection key: ``(execute_at, grasp) -> outcome``."""
         self.live = LiveRows()
         self.trial: _TrialRecord | None = None
         self.trial_history: list[tuple[Resolved, str]] = []
@@ -216,10 +219,17 @@ class ClientSession:
         return self._gripper_display
 
     def outcomes_for(self, r: Resolved) -> GraspOutcomes:
-        """Known outcomes of the current candidate set (store rows, then live trials)."""
+        """Known outcomes of the current candidate set: the store's rows (or, without a store,
+        the shared results cache's, which every tab's evaluations fill), then this page's own
+        Run trial clicks on top."""
         key = self._outcome_key(r)
-        if key not in self.outcomes:
-            self.outcomes[key] = self._store_outcomes(r)
+        version = self.data.rows_version
+        if key not in self.outcomes or self._outcomes_version.get(key) != version:
+            o = self._store_outcomes(r)
+            for (where, grasp), outcome in self._clicked.get(key, {}).items():
+                (o.est if where == "est" else o.gt)[grasp] = outcome
+            self.outcomes[key] = o
+            self._outcomes_version[key] = version
         return self.outcomes[key]
 
     def _outcome_key(self, r: Resolved) -> tuple[object, ...]:
@@ -233,7 +243,7 @@ class ClientSession:
 
     def _store_outcomes(self, r: Resolved) -> GraspOutcomes:
         out = GraspOutcomes()
-        df = self.data.store_rows
+        df = self.data.known_rows()
         if df is None or r.instance is None or r.selection.estimator == WHAT_IF:
             return out
         inst, s = r.instance, r.selection
@@ -254,6 +264,14 @@ class ClientSession:
             part = sub[sub["stage"] == stage]
             ids, outs = part["grasp_id"].astype(int), part["outcome"].astype(str)
             target.update(dict(zip(ids, outs, strict=True)))
+        lib = df[
+            (df["stage"] == "library")
+            & (df["mesh_source"] == r.plan_mesh)
+            & (df["gripper"] == s.gripper)
+            & (df["obj_id"] == inst.obj_id)
+        ]
+        ids, outs = lib["grasp_id"].astype(int), lib["outcome"].astype(str)
+        out.library.update(dict(zip(ids, outs, strict=True)))
         return out
 
     @staticmethod
@@ -474,6 +492,8 @@ class ClientSession:
             o = self.outcomes_for(r)
             target = o.est if r.selection.execute_at == "est" else o.gt
             target[r.selection.grasp] = out.outcome
+            clicks = self._clicked.setdefault(self._outcome_key(r), {})
+            clicks[(r.selection.execute_at, r.selection.grasp)] = out.outcome
             self.trial_history.append((r, out.outcome))
             if r is self.resolved:
                 self._update_candidates(r)
@@ -528,8 +548,10 @@ class ClientSession:
                 rows, outcomes = evaluate_candidates(
                     self.data, r, pool=self.pool, progress=progress, cancelled=lambda: self._closed
                 )
+                self.data.record_rows(rows)  # the shared results cache: every tab sees them
                 with self._lock:
                     self.outcomes[self._outcome_key(r)] = outcomes
+                    self._outcomes_version[self._outcome_key(r)] = self.data.rows_version
                     self.live.extend(rows)
                     if r.selection == self.resolved.selection:
                         self._update_panels(self.resolved)
@@ -553,9 +575,8 @@ class ClientSession:
 
     # ---- plots and export -----------------------------------------------------------------
     def _rows_for_plots(self) -> pd.DataFrame | None:
-        if self.data.store_rows is not None:
-            return self.data.store_rows
-        return self.live.frame()
+        known = self.data.known_rows()  # the store's, or every tab's evaluations
+        return known if known is not None else self.live.frame()
 
     def _update_plots(self) -> None:
         if self.plots is None:
@@ -564,7 +585,7 @@ class ClientSession:
             self.plots.update(
                 self._rows_for_plots(),
                 self.resolved,
-                from_store=self.data.store_rows is not None,
+                from_store=self.data.known_rows() is not None,
                 worst=self._worst(),
             )
         except Exception:

@@ -41,6 +41,12 @@ class ServerAsClient:
         self.downloads.append((name, len(content)))
 
 
+@pytest.fixture(autouse=True)
+def _cache(tmp_path_factory, monkeypatch):
+    """Evaluations fill the inspector's results cache: keep it in the test run's folder."""
+    monkeypatch.setenv("GRASPBENCH_CACHE", str(tmp_path_factory.getbasetemp() / "gbcache"))
+
+
 @pytest.fixture(scope="module")
 def data(ycbv_dir: Path, grippers_dir: Path) -> InspectorData:
     return InspectorData(ycbv_dir, results=[GDRNPP], grippers_dir=grippers_dir, n_candidates=12)
@@ -481,3 +487,43 @@ def test_a_store_candidate_set_of_another_gripper_model_is_not_used(
     assert again.gripper_model_source == "real"
     np.testing.assert_array_equal(again.T_o2g, own.T_o2g)
     assert any("sampled for gripper model franka (approximate" in p for p in d2.problems)
+
+
+def test_evaluations_are_shared_by_every_tab_and_kept_across_restarts(
+    tmp_path, pool, ycbv_dir, grippers_dir, monkeypatch
+):
+    """Without --store, Evaluate all fills a results cache of the server's (a store under the
+    per-user cache): another tab sees the outcomes without evaluating, and so does a new server
+    on the same dataset and settings."""
+    monkeypatch.setenv("GRASPBENCH_CACHE", str(tmp_path / "cache"))
+    from graspbench_core.store import ResultsStore
+
+    def new_data() -> InspectorData:
+        return InspectorData(ycbv_dir, results=[GDRNPP], grippers_dir=grippers_dir, n_candidates=8)
+
+    d = new_data()
+    sel = {"image": (54, 1), "inst": 0, "gripper": "franka", "estimator": "gdrnppso"}
+    a, b = _session(d, pool), _session(d, pool)
+    try:
+        r = a.select(**sel)
+        assert b.outcomes_for(b.select(**sel)).gt == {}  # nothing evaluated yet
+        a.evaluate_all(wait=True)
+        mine = a.outcomes_for(r)
+        assert mine.library and set(mine.library) == set(range(8))
+        theirs = b.outcomes_for(b.resolved)  # the other tab, without evaluating
+        assert (theirs.library, theirs.gt, theirs.est) == (mine.library, mine.gt, mine.est)
+    finally:
+        for s in (a, b):
+            s.close()
+            s.client.server.stop()
+    cached = ResultsStore.open(d.results_cache_path(), read_only=True).read(categorical=False)
+    assert set(cached["stage"]) >= {"library"} and len(cached) == len(a.live.frame())
+    d2 = new_data()  # a server restart
+    assert d2.results_cache_path() == d.results_cache_path()
+    c = _session(d2, pool)
+    try:
+        again = c.outcomes_for(c.select(**sel))
+        assert (again.library, again.gt, again.est) == (mine.library, mine.gt, mine.est)
+    finally:
+        c.close()
+        c.client.server.stop()
