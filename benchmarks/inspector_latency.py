@@ -25,10 +25,10 @@ import numpy as np
 import viser
 from websockets.sync.client import connect
 
+from app.cli import demo_data_kwargs
 from app.data import InspectorData
 from app.server import InspectorServer
 from app.session import ClientSession
-from graspbench_core.cli.app_cmd import demo_data_kwargs
 from graspbench_core.demo.make import make_demo
 
 N_RUNS = 6

@@ -85,8 +85,8 @@ def demo_server(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def demo_data():
+    from app.cli import demo_data_kwargs
     from app.data import InspectorData
-    from graspbench_core.cli.app_cmd import demo_data_kwargs
     from graspbench_core.demo.make import make_demo
 
     return InspectorData(**demo_data_kwargs(make_demo().root))

@@ -8,7 +8,6 @@ import sys
 from collections.abc import Sequence
 
 from . import (
-    app_cmd,
     compare_cmd,
     data_cmd,
     pose_errors_cmd,
@@ -19,11 +18,13 @@ from . import (
     trial_cmd,
 )
 
+COMMANDS_GROUP = "graspbench.commands"
+"""Entry-point group of the commands packages other than the core add (``app``: demo, serve)."""
+
 # Subcommand modules in the order they appear in ``--help``. Each exposes
 # ``register(subparsers) -> None`` which adds its parser and sets ``func``.
 # One entry per line, so concurrent additions merge cleanly.
 SUBCOMMANDS = [
-    app_cmd,
     pose_errors_cmd,
     sample_cmd,
     trial_cmd,
@@ -42,9 +43,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for register in plugin_commands():  # the inspector's demo / serve first
+        register(sub)
     for module in SUBCOMMANDS:
         module.register(sub)
     return parser
+
+
+def plugin_commands() -> list:
+    """The ``register(subparsers)`` functions of the ``graspbench.commands`` entry points
+    (the inspector's ``demo`` and ``serve``, registered from the app's side)."""
+    from importlib.metadata import entry_points
+
+    out = []
+    for ep in sorted(entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
+        try:
+            out.append(ep.load())
+        except Exception as exc:  # a broken plugin must not take the other commands down
+            logging.getLogger(__name__).warning("command plugin %s not loaded: %s", ep.name, exc)
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,4 +1,8 @@
-"""``graspbench demo`` and ``graspbench serve``: the inspector web app (package ``app``)."""
+"""``graspbench demo`` and ``graspbench serve``: the inspector web app's commands.
+
+They are registered from the app's side (the ``graspbench.commands`` entry point in
+``pyproject.toml``), so the core library never imports the app.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +11,7 @@ import logging
 import time
 from pathlib import Path
 
-from .common import add_grippers_argument
+from graspbench_core.cli.common import add_grippers_argument
 
 
 def _add_host_port(parser: argparse.ArgumentParser) -> None:
@@ -82,9 +86,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _serve(data_kwargs: dict, args: argparse.Namespace, *, title: str) -> int:
-    from app.data import InspectorData
-    from app.server import InspectorServer
-    from app.session import SessionOptions
+    from .data import InspectorData
+    from .server import InspectorServer
+    from .session import SessionOptions
 
     t0 = time.perf_counter()
     logging.getLogger("app").setLevel(logging.INFO)
@@ -142,7 +146,7 @@ def demo_data_kwargs(root: Path) -> dict:
 
 
 def _run_demo(args: argparse.Namespace) -> int:
-    from ..demo.make import make_demo
+    from graspbench_core.demo.make import make_demo
 
     t0 = time.perf_counter()
     print("graspbench demo: preparing the synthetic demo dataset ...", flush=True)

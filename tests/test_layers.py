@@ -1,0 +1,60 @@
+"""The layers the code shows: the core never imports the app; the app holds no protocol logic."""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _modules(folder: str) -> list[Path]:
+    return sorted((ROOT / folder).rglob("*.py"))
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    out: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.add(node.module)
+    return out
+
+
+def test_the_core_never_imports_the_app():
+    bad = {
+        str(p.relative_to(ROOT)): sorted(m for m in _imports(p) if m.split(".")[0] == "app")
+        for p in _modules("graspbench_core")
+    }
+    assert {k: v for k, v in bad.items() if v} == {}
+
+
+PROTOCOL_NAMES = re.compile(
+    r"(^|_)(plan|plans|trials|row|build_rows|make_rows|build_library|evaluate_instance)$"
+)
+"""Names of functions that build trial plans or results rows: protocol logic, core only."""
+
+
+def test_the_app_builds_no_trial_plans_or_rows_of_its_own():
+    defined = {}
+    for p in _modules("app"):
+        tree = ast.parse(p.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and PROTOCOL_NAMES.search(
+                node.name
+            ):
+                defined.setdefault(str(p.relative_to(ROOT)), []).append(node.name)
+    assert defined == {}, "protocol logic belongs in graspbench_core.protocol"
+    # ... and the inspector's evaluation runs the core's plans
+    live = _imports(ROOT / "app" / "live.py")
+    assert "graspbench_core.protocol" in live
+
+
+def test_the_pattern_catches_what_it_should():
+    for name in ("trial_row", "missed_row", "library_trials", "gt_trials", "_plan", "build_rows"):
+        assert PROTOCOL_NAMES.search(name), name
+    for name in ("row_context", "evaluate_candidates", "known_rows", "record_rows", "frame"):
+        assert not PROTOCOL_NAMES.search(name), name
