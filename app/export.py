@@ -13,6 +13,7 @@ import json
 import logging
 import shutil
 import time
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -24,18 +25,18 @@ from .replay import ReplayFrame
 from .scene import SceneView, outcome_rgb
 from .state import Resolved
 
-__all__ = ["STATIC_DIR", "export_replay", "viser_client_build"]
+__all__ = ["STATIC_PACKAGE", "export_replay", "static_file", "viser_client_build"]
 
 log = logging.getLogger(__name__)
 
-STATIC_DIR = Path(__file__).resolve().parents[1] / "static"
-"""The repository's ``static/`` folder (files copied into every export)."""
+STATIC_PACKAGE = "graspbench_static"
+"""The repository's ``static/`` folder, installed as this package (files copied into every
+export), read with :mod:`importlib.resources` so an installed wheel exports too."""
 
-_OPEN_HTML = (
-    '<!doctype html><meta charset="utf-8"><title>graspbench replay</title>'
-    '<meta http-equiv="refresh" content="0; url=index.html?playbackPath=recording.viser">'
-    '<a href="index.html?playbackPath=recording.viser">Open the replay</a>'
-)
+
+def static_file(name: str) -> bytes:
+    """The bytes of ``static/<name>`` (from the source tree or the installed package)."""
+    return resources.files(STATIC_PACKAGE).joinpath(name).read_bytes()
 
 
 def viser_client_build() -> Path:
@@ -118,11 +119,7 @@ def export_replay(
     finally:
         server.stop()
     shutil.copy2(viser_client_build() / "index.html", out / "index.html")
-    src_open = STATIC_DIR / "open.html"
-    if src_open.is_file():
-        shutil.copy2(src_open, out / "open.html")
-    else:
-        (out / "open.html").write_text(_OPEN_HTML)
+    (out / "open.html").write_bytes(static_file("open.html"))
     meta = {
         "scene_id": inst.scene_id,
         "im_id": inst.im_id,

@@ -58,3 +58,19 @@ def test_the_pattern_catches_what_it_should():
         assert PROTOCOL_NAMES.search(name), name
     for name in ("row_context", "evaluate_candidates", "known_rows", "record_rows", "frame"):
         assert not PROTOCOL_NAMES.search(name), name
+
+
+def test_every_package_of_the_tree_is_in_the_wheel():
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(cfg["packages"])
+    mapped = {v: k for k, v in cfg.get("package-dir", {}).items()}
+    found = set()
+    for init in [*ROOT.glob("graspbench_core/**/__init__.py"), *ROOT.glob("app/**/__init__.py")]:
+        found.add(".".join(init.parent.relative_to(ROOT).parts))
+    found |= {mapped[d] for d in mapped if (ROOT / d / "__init__.py").is_file()}
+    assert found == listed
