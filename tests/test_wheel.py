@@ -7,6 +7,7 @@ finder), and exports a replay there: ``static/`` must travel as package data.
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -50,9 +51,13 @@ SCRIPT = textwrap.dedent(
 
 @pytest.mark.slow
 def test_an_installed_wheel_exports_a_replay(tmp_path, ycbv_dir, grippers_dir):
+    # built from a copy, so the build leaves nothing in the checkout
+    src = tmp_path / "src"
+    junk = shutil.ignore_patterns(".venv", ".git", "build", "dist", "*.egg-info", "__pycache__")
+    shutil.copytree(ROOT, src, ignore=junk)
     wheels = tmp_path / "wheels"
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(src)],
         check=True,
         cwd=tmp_path,
     )
