@@ -1,6 +1,6 @@
 """Gripper display geometry: decimated per-link meshes and forward kinematics for the replay.
 
-The meshes come from :func:`graspbench_core.gripper_models.display_meshes` (posed in the TCP frame
+The meshes come from :func:`graspbench_core.grippers.display.display_meshes` (posed in the TCP frame
 ``g`` at one opening); they are moved into their link frames here once, so a replay frame only
 sets each link's pose ``T_g2link`` (computed by PyBullet's forward kinematics of the same URDF in
 a private ``DIRECT`` client: kinematics only, the physics is the trial's).
@@ -16,8 +16,7 @@ import pybullet as pb
 import trimesh
 from numpy.typing import NDArray
 
-from graspbench_core.gripper_models import display_meshes, load_gripper
-from graspbench_core.grippers import GripperSpec
+from graspbench_core.grippers import GripperSpec, display_meshes, load_gripper
 from graspbench_core.transforms import invert, make_transform, quat_xyzw_to_matrix
 
 __all__ = ["GripperDisplay"]

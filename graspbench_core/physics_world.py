@@ -7,7 +7,7 @@
   would be that much bigger than the mesh grasps are planned on), so each hull is refitted: it
   becomes the convex hull of the mesh's own vertices that lie inside it. The union of the
   refitted hulls has the mesh's exact extents and every vertex of the mesh.
-- The gripper is loaded once (:func:`gripper_models.load_gripper`) with a fixed mount
+- The gripper is loaded once (:func:`grippers.pybullet_model.load_gripper`) with a fixed mount
   constraint that drives it (free-floating gripper, no arm, no ground plane).
 - :meth:`PhysicsWorld.reset` restores the state saved right after building
   (``restoreState``, ~10-30 us) and then poses the bodies: no reload between trials.
@@ -34,8 +34,8 @@ import trimesh
 from numpy.typing import NDArray
 
 from .cache import cache_dir
-from .gripper_models import GripperModel, load_gripper
 from .grippers import GripperSpec
+from .grippers.pybullet_model import GripperModel, load_gripper
 from .meshes import mesh_content_hash
 from .tolerances import tol
 from .transforms import make_transform, matrix_to_quat_xyzw, quat_xyzw_to_matrix

@@ -12,13 +12,14 @@ import pybullet as pb
 import pytest
 import trimesh
 
-from graspbench_core.gripper_models import _joint_maps, display_meshes, load_gripper
 from graspbench_core.grippers import (
     GRIPPER_NAMES,
     GRIPPERS_ENV,
     check_urdf_meshes,
     get_gripper,
 )
+from graspbench_core.grippers.display import display_meshes
+from graspbench_core.grippers.pybullet_model import _joint_maps, load_gripper
 from graspbench_core.meshes import load_object_mesh
 from graspbench_core.tolerances import tol
 
@@ -331,7 +332,7 @@ def test_approximate_model_is_built_from_the_spec_geometry(name):
 def test_changed_generator_writes_a_new_cached_model(monkeypatch):
     """Generated URDFs are named by their content hash (generator version included): a changed
     generator never reuses a stale cached file, and the spec's urdf_hash tells them apart."""
-    import graspbench_core.grippers as grippers
+    from graspbench_core.grippers import urdf_models as grippers
 
     old = get_gripper("wsg_32")
     assert Path(old.urdf_path).name == f"wsg_32_approximate_{old.urdf_hash}.urdf"
@@ -342,10 +343,10 @@ def test_changed_generator_writes_a_new_cached_model(monkeypatch):
     text = Path(new.urdf_path).read_text()
     assert f"generator v{grippers.GENERATOR_VERSION}" in text
     # the palm / finger numbers are part of the content too
+    from graspbench_core.grippers import spec as facts
+
     monkeypatch.setattr(
-        grippers,
-        "_GEOMETRY",
-        {**grippers._GEOMETRY, "wsg_32": (0.06, 0.073, 0.021, 0.018, 0.0)},
+        facts, "_GEOMETRY", {**facts._GEOMETRY, "wsg_32": (0.06, 0.073, 0.021, 0.018, 0.0)}
     )
     moved = get_gripper("wsg_32")
     assert moved.palm_depth_m == 0.06 and moved.urdf_path != new.urdf_path

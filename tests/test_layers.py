@@ -74,3 +74,55 @@ def test_every_package_of_the_tree_is_in_the_wheel():
         found.add(".".join(init.parent.relative_to(ROOT).parts))
     found |= {mapped[d] for d in mapped if (ROOT / d / "__init__.py").is_file()}
     assert found == listed
+
+
+def _module_level_imports(path: Path, package: str) -> set[str]:
+    """Modules of ``graspbench_core`` that ``path`` imports at module level (not lazily inside a
+    function, not under ``TYPE_CHECKING``), as dotted names."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    out: set[str] = set()
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                mod = ".".join([*base, node.module] if node.module else base)
+                names = [mod] + [f"{mod}.{a.name}" for a in node.names]
+            else:
+                names = [node.module or ""]
+            out |= {n for n in names if n.startswith("graspbench_core")}
+        elif isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.startswith("graspbench_core")}
+    return out
+
+
+def test_the_core_has_no_import_cycle_at_module_level():
+    graph: dict[str, set[str]] = {}
+    for p in _modules("graspbench_core"):
+        rel = p.relative_to(ROOT).with_suffix("")
+        name = ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+        package = name if rel.name == "__init__" else name.rsplit(".", 1)[0]
+        graph[name] = _module_level_imports(p, package)
+    graph = {k: {d for d in v if d in graph and d != k} for k, v in graph.items()}
+    # a submodule importing its own parent package (``from .. import __version__``) is no
+    # cycle: the packages' __init__ modules re-export lazily
+    for k in graph:
+        graph[k] = {d for d in graph[k] if not k.startswith(d + ".")}
+    state: dict[str, int] = {}
+    cycle: list[str] = []
+
+    def visit(n: str, stack: list[str]) -> bool:
+        state[n] = 1
+        for d in sorted(graph[n]):
+            if state.get(d) == 1:
+                cycle.extend([*stack[stack.index(d) :], d] if d in stack else [n, d])
+                return True
+            if d not in state and visit(d, [*stack, d]):
+                return True
+        state[n] = 2
+        return False
+
+    for n in sorted(graph):
+        if n not in state and visit(n, [n]):
+            break
+    assert not cycle, " -> ".join(cycle)

@@ -1,5 +1,5 @@
 """Gripper models in PyBullet: loading, driving (driver + slaved followers), finger contacts,
-the measured jaw-width table, and posed display meshes for the web app.
+the measured jaw-width table, and the measured jaw-width table.
 
 PyBullet ignores ``<mimic>``: :meth:`GripperModel.slave_followers` sets every follower joint's
 position target to ``multiplier * q_driver + offset`` and must be called before every
@@ -14,27 +14,31 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
-from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 import pybullet as pb
-import trimesh
 from numpy.typing import NDArray
 
-from .grippers import GripperSpec
-from .native_output import native_stdout_to_log
-from .tolerances import tol
-from .transforms import invert, make_transform, matrix_to_quat_xyzw, quat_xyzw_to_matrix
+from ..native_output import native_stdout_to_log
+from ..tolerances import tol
+from ..transforms import invert, make_transform, matrix_to_quat_xyzw, quat_xyzw_to_matrix
+from .spec import GripperSpec
 
 __all__ = [
+    "FOLLOWER_FORCE_FACTOR",
+    "FOLLOWER_POSITION_GAIN",
+    "GRIPPER_BASE_MASS_KG",
+    "GRIPPER_FINGERS_MASS_KG",
+    "GRIPPER_LATERAL_FRICTION",
+    "GRIPPER_ROLLING_FRICTION",
+    "GRIPPER_SPINNING_FRICTION",
     "GripperModel",
-    "display_meshes",
     "load_gripper",
     "measure_width_table",
 ]
 
 log = logging.getLogger(__name__)
+
 
 FOLLOWER_POSITION_GAIN = 0.5
 """Position gain of the follower joints' motors. The paper's code uses 1.0-1.8; with the
@@ -42,20 +46,37 @@ followers' force at twice the driver's, 0.5 still tracks within 0.02 (rad or m) 
 (tests/test_grippers.py) and makes prismatic jaws squeezing an object chatter far less (object
 position std ~0.4 mm at 1.5 → ~0.06-0.14 mm)."""
 
+
 FOLLOWER_FORCE_FACTOR = 2.0
 """Follower motors get this multiple of the driver's force, so the driver (velocity-controlled,
 pushing the object) cannot push a follower off its target: the jaws close symmetrically."""
 
+
 GRIPPER_LATERAL_FRICTION = 1.0
+
+
 GRIPPER_SPINNING_FRICTION = 1.0
+
+
 GRIPPER_ROLLING_FRICTION = 1e-4
+
+
 GRIPPER_BASE_MASS_KG = 0.4
+
+
 GRIPPER_FINGERS_MASS_KG = 0.1
 """Uniform gripper masses, as in the paper's code (so one controller suits all grippers)."""
 
+
 _WIDTH_SAMPLES = 25
+
+
 _RAY_Z_M = np.linspace(-0.045, 0.0, 10)
+
+
 _RAY_Y_M = np.array([-0.02, -0.01, 0.0, 0.01, 0.02])
+
+
 _RAY_REACH_M = 0.25
 
 
@@ -333,11 +354,6 @@ def load_gripper(
     return model
 
 
-# ---------------------------------------------------------------------------------------------
-# Width table
-# ---------------------------------------------------------------------------------------------
-
-
 def _jaw_gap(model: GripperModel) -> float:
     """Free gap along ``x`` between the finger(s) on +x and those on -x, near the TCP.
 
@@ -390,127 +406,3 @@ def measure_width_table(spec: GripperSpec) -> tuple[NDArray[np.float64], NDArray
     widths = np.where(np.isnan(widths), 0.0, widths)
     widths = np.maximum(np.minimum.accumulate(widths), 0.0)
     return qs, widths
-
-
-# ---------------------------------------------------------------------------------------------
-# Display meshes
-# ---------------------------------------------------------------------------------------------
-
-
-@lru_cache(maxsize=256)
-def _load_visual_mesh(path: str, scale: tuple[float, float, float]) -> trimesh.Trimesh:
-    loaded = trimesh.load(path, force="mesh", process=False)
-    mesh = trimesh.Trimesh(vertices=loaded.vertices, faces=loaded.faces, process=True)
-    mesh.apply_scale(np.asarray(scale))
-    return mesh
-
-
-def _primitive(geom_type: int, dims: tuple[float, ...]) -> trimesh.Trimesh | None:
-    if geom_type == pb.GEOM_BOX:
-        return trimesh.creation.box(extents=np.asarray(dims[:3]))
-    if geom_type == pb.GEOM_SPHERE:
-        return trimesh.creation.icosphere(subdivisions=2, radius=dims[0])
-    if geom_type in (pb.GEOM_CYLINDER, pb.GEOM_CAPSULE):
-        height, radius = dims[0], dims[1]
-        if geom_type == pb.GEOM_CAPSULE:
-            return trimesh.creation.capsule(height=height, radius=radius)
-        return trimesh.creation.cylinder(radius=radius, height=height, sections=24)
-    return None
-
-
-def _decimate(mesh: trimesh.Trimesh, target_faces: int) -> trimesh.Trimesh:
-    if len(mesh.faces) <= target_faces:
-        return mesh
-    import fast_simplification
-
-    v = np.asarray(mesh.vertices, dtype=np.float32)
-    f = np.asarray(mesh.faces)
-    for _ in range(4):  # the simplifier undershoots its reduction on multi-part meshes: repeat
-        if len(f) <= target_faces:
-            break
-        reduction = min(0.99, 1.0 - target_faces / len(f))
-        v, f = fast_simplification.simplify(v, f, reduction)
-    return trimesh.Trimesh(vertices=np.asarray(v, dtype=np.float64), faces=f, process=True)
-
-
-def _face_budgets(n_faces: list[int], max_faces: int) -> list[int]:
-    """Water-filling: parts smaller than their fair share stay whole, big ones share the rest
-    (decimating small convex pieces hard would shrink them visibly)."""
-    budgets = [0] * len(n_faces)
-    remaining = max_faces
-    todo = sorted(range(len(n_faces)), key=lambda i: n_faces[i])
-    while todo:
-        share = remaining // len(todo)
-        i = todo[0]
-        if n_faces[i] <= share:
-            budgets[i] = n_faces[i]
-            remaining -= n_faces[i]
-            todo.pop(0)
-        else:
-            for j in todo:
-                budgets[j] = max(12, share)
-            break
-    return budgets
-
-
-def display_meshes(
-    spec: GripperSpec,
-    *,
-    width_m: float | None = None,
-    max_faces: int = 3000,
-) -> list[tuple[str, trimesh.Trimesh]]:
-    """The gripper's visual meshes posed for jaw opening ``width_m``, in the TCP frame ``g``.
-
-    Returns ``(link name, mesh)`` pairs (a link may have several), metres, with about
-    ``max_faces`` faces in total (up to ~1.6x: the simplifier stops early on convex-part meshes)
-    (decimated with fast-simplification in proportion to each part's size). The joint
-    configuration comes from the spec (driver + followers), the forward kinematics from
-    PyBullet, so the picture is the configuration the trial simulates.
-    """
-    client = pb.connect(pb.DIRECT)
-    try:
-        model = load_gripper(spec, client=client, configure_dynamics=False)
-        if width_m is not None:
-            model.reset_width(width_m)
-        _, links = _joint_maps(model.body, client)
-        link_names = {v: k for k, v in links.items()}
-        parts: list[tuple[str, trimesh.Trimesh, NDArray[np.float64]]] = []
-        for vis in pb.getVisualShapeData(model.body, physicsClientId=client):
-            link, geom_type, dims, filename, lpos, lorn = (
-                vis[1],
-                vis[2],
-                vis[3],
-                vis[4],
-                vis[5],
-                vis[6],
-            )
-            if geom_type == pb.GEOM_MESH:
-                path = filename.decode()
-                if not Path(path).is_file():
-                    raise FileNotFoundError(f"{spec.urdf_path}: visual mesh {path} not found")
-                mesh = _load_visual_mesh(path, tuple(float(d) for d in dims[:3]))
-            else:
-                mesh = _primitive(geom_type, tuple(dims))
-                if mesh is None:
-                    continue
-                if spec.urdf_scale != 1.0:
-                    mesh = mesh.copy()
-                    mesh.apply_scale(spec.urdf_scale)
-            if link == -1:
-                pos, orn = pb.getBasePositionAndOrientation(model.body, physicsClientId=client)
-                T_w2link = make_transform(quat_xyzw_to_matrix(orn), pos) @ invert(model.T_base2com)
-            else:
-                st = pb.getLinkState(model.body, link, physicsClientId=client)
-                T_w2link = make_transform(quat_xyzw_to_matrix(st[5]), st[4])
-            T_link2vis = make_transform(quat_xyzw_to_matrix(lorn), lpos)
-            parts.append((link_names.get(link, str(link)), mesh, T_w2link @ T_link2vis))
-    finally:
-        pb.disconnect(client)
-    budgets = _face_budgets([len(m.faces) for _, m, _ in parts], max_faces)
-    out = []
-    for (name, mesh, T_g2vis), budget in zip(parts, budgets, strict=True):
-        # world == g: the model was loaded with its TCP at identity
-        m = _decimate(mesh, budget).copy()
-        m.apply_transform(T_g2vis)
-        out.append((name, m))
-    return out

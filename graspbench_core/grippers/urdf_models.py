@@ -1,25 +1,4 @@
-"""The nine grippers of the paper: typed specs and the registry.
-
-Gripper frame ``g`` (the tool centre point, TCP) convention used everywhere in graspbench:
-
-- origin at the TCP, midway between the fingertips' contact pads when closed on an object;
-- ``+z`` is the **approach** direction (from the palm towards the fingertips / the object);
-- ``+x`` is the **closing axis** (the line joining the two contacts of a parallel gripper);
-- ``+y = z × x``.
-
-The URDF base link of each model sits ``tcp_offset_m`` behind the TCP along ``-z`` (after the
-per-model fixed rotation ``T_g2base`` that maps this convention onto the model's own axes).
-
-Three-finger grippers (``kinova_3f``, ``robotiq_3f``): the single finger (thumb) sits on ``-x`` and
-closes towards ``+x``; the opposed pair sits on ``+x`` (at ``±y``) and closes towards ``-x`` (the
-sampler's pinch convention, :mod:`graspbench_core.sampling`). Their "width" is the gap along ``x``
-between the thumb and the pair, so a two-contact antipodal grasp along ``x`` is one they can
-execute.
-
-Figures (TCP offsets, widths, closing force and speed) are the ones the paper's code
-(burg-toolkit) configures; see ``../shared/data/README.md``.
-
-Where the models come from (:func:`get_gripper`):
+"""Where each gripper's URDF model comes from, and the generators of the ones not on disk.
 
 1. ``grippers_dir=`` or the environment variable ``GRASPBENCH_GRIPPERS``: a folder in the
    burg-toolkit layout ``<root>/<name>/model.urdf`` (+ ``meshes/``): ``model_source="real"``.
@@ -32,12 +11,6 @@ Where the models come from (:func:`get_gripper`):
    pre-filter uses, so the sampler fits every model of a gripper. Generated files are named by
    the hash of their content (:data:`GENERATOR_VERSION` included): a changed generator never
    reuses a cached file.
-
-Every resolved spec records its ``model_source`` and ``urdf_hash``; grasp sets store both
-(:class:`graspbench_core.grasps.GraspSet`).
-
-The jaw width ↔ driver joint mapping is measured on the loaded model (see
-:mod:`graspbench_core.gripper_models`), cached per process, and stored on the spec.
 """
 
 from __future__ import annotations
@@ -50,228 +23,29 @@ import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
-from .cache import cache_dir
-from .tolerances import tol
+from ..cache import cache_dir
+from .spec import (
+    GRIPPERS_ENV,
+    GripperSpec,
+    ModelSource,
+    gripper_facts,
+)
 
 __all__ = [
-    "GRIPPERS_ENV",
-    "GRIPPER_NAMES",
-    "GripperSpec",
+    "APPROXIMATE_CLOSING_FORCE_N",
+    "APPROXIMATE_CLOSING_SPEED_M_S",
+    "APPROXIMATE_FINGER_HALF_WIDTH_M",
+    "APPROXIMATE_FINGER_THICKNESS_M",
+    "GENERATOR_VERSION",
     "check_urdf_meshes",
-    "get_gripper",
     "gripper_cache_dir",
-    "gripper_facts",
 ]
 
 log = logging.getLogger(__name__)
-
-ModelSource = Literal["real", "packaged", "approximate"]
-
-GRIPPERS_ENV = "GRASPBENCH_GRIPPERS"
-"""Environment variable naming a burg-toolkit style gripper asset folder."""
-
-_IDENTITY16: tuple[float, ...] = tuple(float(x) for x in np.eye(4).ravel())
-
-
-@dataclass(frozen=True)
-class GripperSpec:
-    """Everything graspbench needs to know about one gripper."""
-
-    name: str
-    """Registry key, e.g. ``"robotiq_2f_85"``."""
-    display_name: str
-    """Human-readable name, e.g. ``"Robotiq 2F-85"``."""
-    tcp_offset_m: float
-    """Distance from the URDF base link origin to the TCP along the approach axis (metres)."""
-    min_width_m: float
-    """Smallest jaw opening a grasp may ask for (metres): ``tol.min_grasp_width_m``, or the
-    model's measured closed width plus ``tol.closed_width_margin_m`` when that is larger."""
-    max_width_m: float
-    """Largest jaw opening (metres): the published figure, capped by what the model can open."""
-    n_fingers: int
-    """2 for parallel grippers, 3 for kinova_3f / robotiq_3f."""
-    closing_force_n: float
-    """Maximum force of the driver joint's velocity motor (N or N m)."""
-    closing_speed: float
-    """Target velocity of the driver joint while closing (m/s or rad/s)."""
-    urdf_path: str | None = None
-    """Path to the model's URDF, once resolved (None before loading)."""
-    model_source: ModelSource = "real"
-    """``real`` (burg-toolkit asset folder), ``packaged`` (a model a registry package ships) or
-    ``approximate`` (generated from published dimensions; never passed off as real)."""
-    source: str = ""
-    """Where the model comes from (upstream repository or package)."""
-    driver_joint: str = ""
-    """The one actuated joint (PyBullet ignores ``<mimic>``)."""
-    follower_joints: tuple[tuple[str, float, float], ...] = ()
-    """``(joint name, multiplier, offset)``: ``q_follower = multiplier * q_driver + offset``."""
-    finger_links: tuple[str, ...] = ()
-    """Links whose contacts with the object count as finger contacts."""
-    finger_groups: tuple[tuple[str, ...], ...] = ()
-    """``finger_links`` grouped per finger: a finger touches when any of its links does."""
-    driver_open_q: float = 0.0
-    """Driver joint position of the fully open gripper (m or rad)."""
-    driver_closed_q: float = 0.0
-    """Driver joint position of the fully closed gripper (m or rad)."""
-    T_g2base_flat: tuple[float, ...] = _IDENTITY16
-    """Row-major 16 floats of ``T_g2base``: the URDF base link pose in the TCP frame ``g``."""
-    urdf_scale: float = 1.0
-    """``globalScaling`` to load the URDF with (robotiq_3f is used at 0.8 by the paper's code)."""
-    self_collision: bool = True
-    """Load with ``URDF_USE_SELF_COLLISION`` (off where the model's links jam each other)."""
-    published_max_width_m: float = 0.0
-    """The paper code's configured maximum width (kept even when the model opens less)."""
-    width_q: tuple[float, ...] = ()
-    """Driver positions of the measured width table, from open to closed."""
-    width_m: tuple[float, ...] = ()
-    """Measured jaw width (metres) at ``width_q`` (non-increasing from open to closed)."""
-    urdf_hash: str = ""
-    """First 16 hex digits of the SHA-256 of the URDF file's bytes (not its meshes): which model
-    file exactly (set by :func:`get_gripper`; empty before loading)."""
-    palm_depth_m: float = 0.0
-    """Distance of the palm's front face behind the TCP along ``-z`` (metres). The grasp sampler's
-    palm box runs from there back to the URDF base origin (``tcp_offset_m``); generated models
-    are built with their palm exactly there. 0: unknown (the sampler then uses ``tcp_offset_m``)."""
-    palm_half_x_m: float = 0.0
-    """Half extent of the palm box along the closing axis ``x`` (metres)."""
-    palm_half_y_m: float = 0.0
-    """Half extent of the palm box along ``y`` (metres)."""
-    finger_half_width_m: float = 0.0
-    """Half width of each finger's pad along ``y`` (metres); 0: a finger is one line."""
-    finger_spacing_m: float = 0.0
-    """Three-finger grippers: distance along ``y`` between the two side-by-side fingers (on
-    ``+x``), fully open (metres); 0 for two-finger grippers."""
-
-    @property
-    def T_g2base(self) -> NDArray[np.float64]:
-        """(4, 4) pose of the URDF base link in the TCP frame ``g``."""
-        return np.asarray(self.T_g2base_flat, dtype=np.float64).reshape(4, 4)
-
-    @property
-    def closing_sign(self) -> float:
-        """+1 when closing increases the driver position, -1 when it decreases it."""
-        return 1.0 if self.driver_closed_q >= self.driver_open_q else -1.0
-
-    def follower_positions(self, q_driver: ArrayLike) -> NDArray[np.float64]:
-        """Follower joint positions ``(..., n_followers)`` for driver position(s) ``q_driver``."""
-        q = np.asarray(q_driver, dtype=np.float64)[..., None]
-        mult = np.array([f[1] for f in self.follower_joints], dtype=np.float64)
-        off = np.array([f[2] for f in self.follower_joints], dtype=np.float64)
-        return mult * q + off
-
-    def driver_q_to_width(self, q_driver: ArrayLike) -> NDArray[np.float64] | float:
-        """Jaw width (m) at driver position(s) ``q_driver`` (from the measured table)."""
-        self._require_table()
-        qs, ws = self._table_increasing_q()
-        out = np.interp(np.asarray(q_driver, dtype=np.float64), qs, ws)
-        return float(out) if np.ndim(out) == 0 else out
-
-    def width_to_driver_q(self, width_m: ArrayLike) -> NDArray[np.float64] | float:
-        """Driver position(s) that open the jaws to ``width_m`` (clamped to the model's range)."""
-        self._require_table()
-        # width is non-increasing from open to closed: interpolate on increasing width
-        w = np.asarray(self.width_m[::-1], dtype=np.float64)
-        q = np.asarray(self.width_q[::-1], dtype=np.float64)
-        w_unique, idx = np.unique(w, return_index=True)
-        out = np.interp(np.asarray(width_m, dtype=np.float64), w_unique, q[idx])
-        return float(out) if np.ndim(out) == 0 else out
-
-    @property
-    def model_max_width_m(self) -> float:
-        """Largest width the loaded model opens to (measured)."""
-        self._require_table()
-        return float(max(self.width_m))
-
-    def _table_increasing_q(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        qs = np.asarray(self.width_q, dtype=np.float64)
-        ws = np.asarray(self.width_m, dtype=np.float64)
-        order = np.argsort(qs)
-        return qs[order], ws[order]
-
-    def _require_table(self) -> None:
-        if not self.width_q:
-            raise ValueError(
-                f"gripper {self.name!r}: no width table (use get_gripper(), which measures it)"
-            )
-
-
-# name: (display name, tcp offset m, max width m, fingers, force, speed)
-_FACTS: dict[str, tuple[str, float, float, int, float, float]] = {
-    "franka": ("Franka Hand", 0.115, 0.08, 2, 100.0, 0.1),
-    "robotiq_2f_85": ("Robotiq 2F-85", 0.165, 0.085, 2, 300.0, 1.0),
-    "robotiq_2f_140": ("Robotiq 2F-140", 0.235, 0.14, 2, 50.0, 0.8),
-    "wsg_32": ("WSG 32", 0.136, 0.032, 2, 100.0, 0.1),
-    "wsg_50": ("WSG 50", 0.155, 0.11, 2, 100.0, 0.1),
-    "ezgripper": ("EZGripper", 0.1805, 0.10, 2, 500.0, 1.5),
-    "sawyer": ("Sawyer Electric Gripper", 0.121, 0.08, 2, 100.0, 0.1),
-    "kinova_3f": ("Kinova 3F", 0.207, 0.14, 3, 1000.0, 1.5),
-    "robotiq_3f": ("Robotiq 3F", 0.163, 0.15, 3, 50.0, 0.1),
-}
-
-GRIPPER_NAMES: tuple[str, ...] = tuple(_FACTS)
-"""The nine gripper names, in the paper's order."""
-
-# name: (palm_depth_m, palm_half_x_m, palm_half_y_m, finger_half_width_m, finger_spacing_m)
-_GEOMETRY: dict[str, tuple[float, float, float, float, float]] = {
-    "franka": (0.045, 0.108, 0.036, 0.015, 0.0),
-    "robotiq_2f_85": (0.050, 0.074, 0.041, 0.012, 0.0),
-    "robotiq_2f_140": (0.083, 0.130, 0.042, 0.016, 0.0),
-    "wsg_32": (0.055, 0.073, 0.021, 0.018, 0.0),
-    "wsg_50": (0.079, 0.076, 0.028, 0.018, 0.0),
-    "ezgripper": (0.091, 0.044, 0.053, 0.018, 0.0),
-    "sawyer": (0.067, 0.056, 0.045, 0.010, 0.0),
-    "kinova_3f": (0.083, 0.057, 0.049, 0.010, 0.055),
-    "robotiq_3f": (0.088, 0.058, 0.054, 0.015, 0.058),
-}
-"""Palm and finger geometry in the TCP frame, fully open, measured on the burg-toolkit models as
-:func:`get_gripper` loads them (robotiq_3f at the paper's 0.8 scale). Palm: the union of the
-axis-aligned boxes of the non-finger links that reach the central band ``|x| < max_width_m / 4``
-(depth = distance of their front face behind the TCP). Finger half width: the finger-link boxes
-along ``y`` (the rotated kinova / sawyer links are narrower than their boxes). Finger spacing:
-the two side-by-side fingertips of the three-finger grippers (robotiq_3f: fingers 1 and 2 at
-``y = ±0.029``; kinova_3f: tips 2 and 3 at ``y = ±0.0275``). The generated (approximate) models
-are built from the same numbers, so the sampler's pre-filter fits every model of a gripper."""
-
-MIN_WIDTH_M = tol.min_grasp_width_m
-"""Smallest jaw width a grasp may ask for (``tol.min_grasp_width_m``); a model that cannot close
-that far gets its measured closed width plus ``tol.closed_width_margin_m`` instead."""
-
-
-def gripper_facts(name: str) -> GripperSpec:
-    """The published figures of gripper ``name`` (no model file resolved yet).
-
-    Raises ``ValueError`` listing the known names when ``name`` is unknown.
-    """
-    if name not in _FACTS:
-        raise ValueError(f"unknown gripper {name!r}; known grippers: {', '.join(GRIPPER_NAMES)}")
-    display, tcp, width, fingers, force, speed = _FACTS[name]
-    palm_depth, palm_hx, palm_hy, finger_hw, spacing = _GEOMETRY[name]
-    return GripperSpec(
-        name=name,
-        display_name=display,
-        tcp_offset_m=tcp,
-        min_width_m=MIN_WIDTH_M,
-        max_width_m=width,
-        n_fingers=fingers,
-        closing_force_n=force,
-        closing_speed=speed,
-        published_max_width_m=width,
-        palm_depth_m=palm_depth,
-        palm_half_x_m=palm_hx,
-        palm_half_y_m=palm_hy,
-        finger_half_width_m=finger_hw,
-        finger_spacing_m=spacing,
-    )
-
-
-# ---------------------------------------------------------------------------------------------
-# Kinematic configuration of each model (joint / link names as in the URDF)
-# ---------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -294,6 +68,7 @@ class _ModelConfig:
 
 
 _PI = math.pi
+
 
 # Followers, contact links and the open / closed driver positions follow the paper's code
 # (burg-toolkit ``burg_toolkit/gripper/*.py``); the base orientations are that code's
@@ -433,6 +208,7 @@ _REAL_MODELS: dict[str, _ModelConfig] = {
     ),
 }
 
+
 _REAL_SOURCE = "burg-toolkit assets (mrudorfer/burg-toolkit, MIT)"
 
 
@@ -491,11 +267,6 @@ def _spec_from_config(
     )
 
 
-# ---------------------------------------------------------------------------------------------
-# URDF checks
-# ---------------------------------------------------------------------------------------------
-
-
 def _mesh_path(urdf: Path, filename: str) -> Path:
     if filename.startswith("package://"):
         filename = filename[len("package://") :]
@@ -531,11 +302,6 @@ def check_urdf_meshes(urdf_path: str | Path) -> list[Path]:
             f"{urdf}: {len(missing)} referenced mesh file(s) do not exist: {', '.join(missing)}"
         )
     return meshes
-
-
-# ---------------------------------------------------------------------------------------------
-# Embedded defaults: packaged models and generated approximations
-# ---------------------------------------------------------------------------------------------
 
 
 def gripper_cache_dir() -> Path:
@@ -618,6 +384,7 @@ _WSG50_TEMPLATE = """<?xml version="1.0"?>
 </robot>
 """
 
+
 _WSG50_FINGER = """  <joint name="base_joint_gripper_{side}" type="prismatic">
     <origin xyz="0 0 0" rpy="0 0 {yaw}"/><parent link="base_link"/><child link="gripper_{side}"/>
     <axis xyz="{ax} 0 0"/><limit lower="{lo}" upper="{hi}" effort="100" velocity="1"/>
@@ -670,11 +437,16 @@ def _robotiq_2f_85_packaged() -> tuple[Path, str] | None:
 
 
 APPROXIMATE_CLOSING_FORCE_N = 100.0
+
+
 APPROXIMATE_CLOSING_SPEED_M_S = 0.1
 """Finger force and speed of generated (approximate) models."""
 
+
 APPROXIMATE_FINGER_THICKNESS_M = 0.01
 """Thickness along ``x`` of a generated finger, outwards from its inner (contact) face."""
+
+
 APPROXIMATE_FINGER_HALF_WIDTH_M = 0.01
 """Pad half width of a generated finger when the spec gives none."""
 
@@ -796,11 +568,6 @@ def _embedded_spec(name: str) -> GripperSpec:
     return _approximate_spec(name)
 
 
-# ---------------------------------------------------------------------------------------------
-# The registry
-# ---------------------------------------------------------------------------------------------
-
-
 def _resolve_dir(grippers_dir: str | Path | None) -> Path | None:
     if grippers_dir is None:
         env = os.environ.get(GRIPPERS_ENV)
@@ -814,79 +581,3 @@ def _resolve_dir(grippers_dir: str | Path | None) -> Path | None:
     if not root.is_dir():
         raise FileNotFoundError(f"{origin}: gripper asset folder {root} does not exist")
     return root
-
-
-_WIDTH_TABLES: dict[tuple[object, ...], tuple[tuple[float, ...], tuple[float, ...]]] = {}
-"""Measured width tables, per (URDF file and content, base transform, scale), for this process."""
-
-
-def _calibrated(spec: GripperSpec) -> GripperSpec:
-    """``spec`` with its measured width table, the maximum width capped by what the model opens
-    to and the minimum width raised to what it closes to (plus ``tol.closed_width_margin_m``)."""
-    from .gripper_models import measure_width_table
-
-    assert spec.urdf_path is not None and spec.urdf_hash
-    key = (spec.urdf_path, spec.urdf_hash, spec.T_g2base_flat, spec.urdf_scale)
-    if key not in _WIDTH_TABLES:
-        q_arr, w_arr = measure_width_table(spec)
-        _WIDTH_TABLES[key] = (
-            tuple(float(x) for x in q_arr),
-            tuple(float(x) for x in w_arr),
-        )
-    q, w = _WIDTH_TABLES[key]
-    model_max = float(np.max(w))
-    max_w = min(spec.published_max_width_m, model_max)
-    if model_max + tol.model_width_shortfall_m < spec.published_max_width_m:
-        log.info(
-            "%s (%s): model opens to %.4f m, published maximum %.4f m: using %.4f m",
-            spec.name,
-            spec.model_source,
-            model_max,
-            spec.published_max_width_m,
-            max_w,
-        )
-    closed_w = float(np.min(w))
-    min_w = max(tol.min_grasp_width_m, closed_w + tol.closed_width_margin_m)
-    if min_w > tol.min_grasp_width_m:
-        log.info(
-            "%s (%s): model closes only to %.4f m: minimum grasp width %.4f m",
-            spec.name,
-            spec.model_source,
-            closed_w,
-            min_w,
-        )
-    if not min_w < max_w:
-        raise ValueError(
-            f"{spec.urdf_path}: gripper {spec.name!r} closes only to {closed_w:.4f} m and opens "
-            f"to {model_max:.4f} m: no usable opening range"
-        )
-    return replace(spec, width_q=q, width_m=w, max_width_m=max_w, min_width_m=min_w)
-
-
-def get_gripper(name: str, *, grippers_dir: str | Path | None = None) -> GripperSpec:
-    """The resolved spec of gripper ``name``: URDF path, kinematics, measured width table.
-
-    ``grippers_dir`` (or ``$GRASPBENCH_GRIPPERS``) is a burg-toolkit style folder
-    ``<root>/<name>/model.urdf``; without it an embedded default is used (see module docs).
-
-    Raises
-    ------
-    ValueError
-        ``name`` is not one of :data:`GRIPPER_NAMES` (the message lists them).
-    FileNotFoundError
-        The folder, the model's URDF or a mesh file it references does not exist.
-    """
-    gripper_facts(name)  # validates the name
-    root = _resolve_dir(grippers_dir)
-    if root is not None:
-        urdf = root / name / "model.urdf"
-        if not urdf.is_file():
-            raise FileNotFoundError(
-                f"{urdf}: gripper {name!r} has no model.urdf in the asset folder {root}"
-            )
-        spec = _spec_from_config(name, _REAL_MODELS[name], urdf.resolve(), "real", _REAL_SOURCE)
-    else:
-        spec = _embedded_spec(name)
-    check_urdf_meshes(spec.urdf_path)
-    spec = replace(spec, urdf_hash=_urdf_hash(Path(spec.urdf_path)))
-    return _calibrated(spec)
