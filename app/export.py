@@ -21,7 +21,7 @@ import viser
 
 from .data import InspectorData, safe_name
 from .gripper_view import GripperDisplay
-from .replay import ReplayFrame
+from .replay import TrialFrame
 from .scene import SceneView, outcome_rgb
 from .state import Resolved
 
@@ -55,7 +55,7 @@ def export_replay(
     *,
     data: InspectorData,
     resolved: Resolved,
-    frames: list[ReplayFrame],
+    frames: list[TrialFrame],
     display: GripperDisplay,
     outcome: str,
 ) -> Path:
@@ -93,7 +93,7 @@ def export_replay(
             est = gt
         view.set_objects(gt, est, r.poses.T_w2o_gt, r.poses.T_w2o_est)
         first = frames[0]
-        view.set_gripper(display, first.T_w2g, r.poses.T_w2g_gt, display.link_poses(first.q_joints))
+        view.set_gripper(display, first.T_w2g, r.poses.T_w2g_gt, display.link_poses(first.joint_q))
         server.scene.add_label(
             "/label",
             f"{s.gripper} · grasp {s.grasp} · {outcome}",
@@ -113,7 +113,7 @@ def export_replay(
             ser.insert_sleep(max(f.t_s - prev_t, 0.0))
             prev_t = f.t_s
             with server.atomic():
-                view.apply_frame(f.T_w2g, display.link_poses(f.q_joints), f.T_w2o)
+                view.apply_frame(f.T_w2g, display.link_poses(f.joint_q), f.T_w2o)
         ser.insert_sleep(1.0)
         (out / "recording.viser").write_bytes(ser.serialize())
     finally:

@@ -104,18 +104,18 @@ class GripperDisplay:
                 out[name] = make_transform(quat_xyzw_to_matrix(st[5]), st[4])
         return out
 
-    def link_poses(self, q_joints: NDArray[np.float64] | None = None) -> dict[str, NDArray]:
-        """``T_g2link`` (4, 4) of every displayed link for joint positions ``q_joints``.
+    def link_poses(self, joint_q: NDArray[np.float64] | None = None) -> dict[str, NDArray]:
+        """``T_g2link`` (4, 4) of every displayed link for joint positions ``joint_q``.
 
-        ``q_joints`` is the driver then the followers (as ``GripperModel.joint_positions``);
+        ``joint_q`` is the driver then the followers (as ``GripperModel.joint_positions``);
         a shorter vector sets the driver and slaves the followers; None: fully open.
         """
         with _PB_LOCK:
             m = self._model
-            if q_joints is None:
+            if joint_q is None:
                 m.reset_width(float(self.spec.max_width_m))
             else:
-                q = np.asarray(q_joints, dtype=np.float64).ravel()
+                q = np.asarray(joint_q, dtype=np.float64).ravel()
                 if len(q) == self.n_joints:
                     idx = [m.driver_index, *m.follower_indices.tolist()]
                     for j, qj in zip(idx, q.tolist(), strict=True):

@@ -4,7 +4,7 @@
   pose, the executed TCP pose, the jaw width). :func:`run_trial_request` calls **the** trial
   function of :mod:`graspbench_core.trial` (the batch runner's) — there is no second physics here.
 - :class:`TrialJob` runs a request on a shared worker pool (never in the event loop) and collects
-  the recorded states as :class:`ReplayFrame` values, as they are produced when the trial offers a
+  the recorded states as :class:`TrialFrame` values, as they are produced when the trial offers a
   per-frame callback, else all at once when it returns.
 - :class:`ReplayPlayer` plays a job's frames into a client's scene at real-time pace (``speed``),
   each frame inside ``atomic()``; it follows a running job (first frame as soon as it exists) and
@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import threading
 import time
@@ -26,12 +27,13 @@ import trimesh
 from numpy.typing import NDArray
 
 from graspbench_core.grippers import GripperSpec
+from graspbench_core.trial import TrialFrame
 from graspbench_core.vocabulary import PHASES
 
 __all__ = [
     "PHASES",
-    "ReplayFrame",
     "ReplayPlayer",
+    "TrialFrame",
     "TrialJob",
     "TrialOutcome",
     "TrialRequest",
@@ -45,21 +47,6 @@ log = logging.getLogger(__name__)
 
 FRAME_RATE_HZ = 30.0
 """Rate the player sends frames at (the browser draws ~20 fps in software rendering)."""
-
-
-@dataclass(frozen=True)
-class ReplayFrame:
-    """One recorded state of a trial, world frame, metres."""
-
-    t_s: float
-    """Simulated time since the trial started."""
-    phase: str
-    T_w2g: NDArray[np.float64]
-    """(4, 4) gripper TCP pose."""
-    q_joints: NDArray[np.float64]
-    """Driver then follower joint positions."""
-    T_w2o: NDArray[np.float64]
-    """(4, 4) physical object pose."""
 
 
 @dataclass(frozen=True)
@@ -106,79 +93,28 @@ def trial_api() -> Any:
     return trial
 
 
-def frames_from_recording(recording: Any) -> list[ReplayFrame]:
-    """The trial's :class:`~graspbench_core.trial.TrialRecording` as :class:`ReplayFrame` values."""
-    if recording is None or len(recording) == 0:
-        return []
-    return [
-        ReplayFrame(
-            t_s=float(recording.t_s[k]),
-            phase=str(recording.phase[k]),
-            T_w2g=np.asarray(recording.T_w2g[k], dtype=np.float64),
-            q_joints=np.asarray(recording.joint_q[k], dtype=np.float64),
-            T_w2o=np.asarray(recording.T_w2o[k], dtype=np.float64),
-        )
-        for k in range(len(recording))
-    ]
+def frames_from_recording(recording: Any) -> list[TrialFrame]:
+    """The frames of a :class:`~graspbench_core.trial.TrialRecording` (none for ``None``)."""
+    return [] if recording is None else recording.frames()
 
 
 class TrialCancelledError(Exception):
     """Raised inside the frame callback to stop a trial whose client left."""
 
 
-class WorldPool:
-    """Physics worlds of (mesh, gripper) for thread workers: each world is checked out by one
-    thread at a time (the trial module's own cache is per process, not per thread)."""
-
-    def __init__(self, max_idle: int = 8) -> None:
-        self._idle: dict[tuple[object, ...], list[Any]] = {}
-        self._lock = threading.Lock()
-        self._max_idle = max_idle
-
-    @staticmethod
-    def key(req: TrialRequest) -> tuple[object, ...]:
-        physics = (req.settings or trial_api().TrialSettings()).physics
-        return (req.mesh_key or id(req.mesh), req.spec.name, req.spec.urdf_path, physics)
-
-    def checkout(self, req: TrialRequest, settings: Any = None) -> Any:
-        with self._lock:
-            worlds = self._idle.get(self.key(req), [])
-            while worlds:
-                w = worlds.pop()
-                if w.client >= 0:
-                    return w
-        from graspbench_core.physics_world import PhysicsWorld
-
-        settings = settings or req.settings or trial_api().TrialSettings()
-        return PhysicsWorld(req.mesh, req.spec, settings.physics)
-
-    def checkin(self, req: TrialRequest, world: Any) -> None:
-        with self._lock:
-            n = sum(len(v) for v in self._idle.values())
-            if n >= self._max_idle:
-                old_key = next(iter(self._idle))
-                for w in self._idle.pop(old_key):
-                    w.close()
-            self._idle.setdefault(self.key(req), []).append(world)
-
-
-WORLDS = WorldPool()
-"""The worlds of this process's thread workers."""
-
-
 def run_trial_request(
     req: TrialRequest,
     *,
-    on_frame: Callable[[ReplayFrame], None] | None = None,
-    own_world: bool = True,
+    on_frame: Callable[[TrialFrame], None] | None = None,
     settings: Any = None,
-) -> tuple[TrialOutcome, list[ReplayFrame], bool]:
+) -> tuple[TrialOutcome, list[TrialFrame], bool]:
     """Run ``req`` with :func:`graspbench_core.trial.run_trial`; ``(outcome, frames, streamed)``.
 
-    ``streamed`` is True when frames reached ``on_frame`` while the trial ran (otherwise the
-    recording is returned at the end). ``settings`` defaults to the request's own.
-    ``own_world``: run in a world checked out of :data:`WORLDS` (for thread workers; the trial
-    module's per-process cache is not shared between threads).
+    ``streamed`` is True when the frames reached ``on_frame`` while the trial ran (then they are
+    not returned again: ``frames`` is empty); otherwise the recording's frames are returned. The
+    outcome's ``result`` is the trial's own result without its recording, so a finished trial
+    travels back once. ``settings`` defaults to the request's own. The physics world is the
+    trial module's cached one (per thread).
     """
     trial = trial_api()
     fn = trial.run_trial
@@ -186,23 +122,12 @@ def run_trial_request(
     settings = settings if settings is not None else req.settings
     if settings is not None:
         kwargs["settings"] = settings
-    streamed = False
-    if on_frame is not None:
-
-        def cb(state: Any) -> None:
-            on_frame(frame_from_state(state))
-
-        kwargs["on_frame"] = cb
-        streamed = True
-    world = WORLDS.checkout(req, settings) if own_world else None
-    if world is not None:
-        kwargs["world"] = world
-    try:
-        result = fn(req.spec, req.mesh, req.T_w2o, req.T_w2g, req.width_m, **kwargs)
-    finally:
-        if world is not None:
-            WORLDS.checkin(req, world)
-    frames = frames_from_recording(result.recording)
+    streamed = on_frame is not None
+    if streamed:
+        kwargs["on_frame"] = on_frame
+    result = fn(req.spec, req.mesh, req.T_w2o, req.T_w2g, req.width_m, **kwargs)
+    frames = [] if streamed else frames_from_recording(result.recording)
+    result = dataclasses.replace(result, recording=None)
     out = TrialOutcome(
         outcome=str(result.outcome),
         phase=str(result.phase),
@@ -215,29 +140,12 @@ def run_trial_request(
     return out, frames, streamed
 
 
-def frame_from_state(s: Any) -> ReplayFrame:
-    """One streamed state (``t_s, phase, T_w2g, joint_q, T_w2o``) → :class:`ReplayFrame`."""
-    get = s.get if isinstance(s, dict) else lambda k: getattr(s, k)
-    return ReplayFrame(
-        t_s=float(get("t_s")),
-        phase=str(get("phase")),
-        T_w2g=np.asarray(get("T_w2g"), dtype=np.float64),
-        q_joints=np.asarray(get("joint_q"), dtype=np.float64),
-        T_w2o=np.asarray(get("T_w2o"), dtype=np.float64),
-    )
-
-
-# ---------------------------------------------------------------------------------------------
-# Jobs
-# ---------------------------------------------------------------------------------------------
-
-
 @dataclass
 class TrialJob:
     """One running (or finished) live trial and the frames it has produced so far."""
 
     request: TrialRequest
-    frames: list[ReplayFrame] = field(default_factory=list)
+    frames: list[TrialFrame] = field(default_factory=list)
     outcome: TrialOutcome | None = None
     error: str | None = None
     streamed: bool = False
@@ -250,7 +158,7 @@ class TrialJob:
     on_done: list[Callable[[TrialJob], None]] = field(default_factory=list)
     future: Future | None = None
 
-    def _add_frame(self, frame: ReplayFrame) -> None:
+    def _add_frame(self, frame: TrialFrame) -> None:
         if self.cancelled.is_set():
             raise TrialCancelledError
         with self._lock:
@@ -258,7 +166,7 @@ class TrialJob:
             if self.first_frame_s is None:
                 self.first_frame_s = time.perf_counter()
 
-    def snapshot(self) -> list[ReplayFrame]:
+    def snapshot(self) -> list[TrialFrame]:
         with self._lock:
             return list(self.frames)
 
@@ -269,9 +177,7 @@ class TrialJob:
             self._finish()
             return
         try:
-            outcome, frames, streamed = run_trial_request(
-                self.request, on_frame=self._add_frame, own_world=True
-            )
+            outcome, frames, streamed = run_trial_request(self.request, on_frame=self._add_frame)
             self.complete(outcome, frames, streamed)
         except TrialCancelledError:
             self.error = "cancelled"
@@ -279,7 +185,7 @@ class TrialJob:
         except Exception as exc:  # a failing trial is shown as `error`
             self.fail(exc)
 
-    def complete(self, outcome: TrialOutcome, frames: list[ReplayFrame], streamed: bool) -> None:
+    def complete(self, outcome: TrialOutcome, frames: list[TrialFrame], streamed: bool) -> None:
         with self._lock:
             if not streamed or len(frames) > len(self.frames):
                 self.frames = frames
@@ -338,14 +244,14 @@ class ReplayPlayer:
 
     def __init__(
         self,
-        show: Callable[[ReplayFrame, int, int], None],
+        show: Callable[[TrialFrame, int, int], None],
         *,
         rate_hz: float = FRAME_RATE_HZ,
     ) -> None:
         self._show = show
         self._rate_hz = rate_hz
         self._job: TrialJob | None = None
-        self._frames: list[ReplayFrame] = []
+        self._frames: list[TrialFrame] = []
         self._t_s = 0.0
         self.speed = 1.0
         self.playing = False
@@ -357,7 +263,7 @@ class ReplayPlayer:
         self._thread.start()
 
     # ---- control --------------------------------------------------------------------------
-    def load(self, job: TrialJob | None, frames: list[ReplayFrame] | None = None) -> None:
+    def load(self, job: TrialJob | None, frames: list[TrialFrame] | None = None) -> None:
         with self._lock:
             self._job = job
             self._frames = frames if frames is not None else []
@@ -366,7 +272,7 @@ class ReplayPlayer:
             self.playing = True
         self._wake.set()
 
-    def frames(self) -> list[ReplayFrame]:
+    def frames(self) -> list[TrialFrame]:
         with self._lock:
             if self._job is not None:
                 self._frames = self._job.snapshot()

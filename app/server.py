@@ -93,7 +93,7 @@ class InspectorServer:
                 d.cached(("gripper_display", sel.gripper), lambda: GripperDisplay(spec))
                 req = None
                 if r.instance is not None:
-                    from .replay import WORLDS, TrialRequest
+                    from .replay import TrialRequest, trial_api
 
                     req = TrialRequest(
                         spec=spec,
@@ -103,8 +103,9 @@ class InspectorServer:
                         width_m=0.0,
                         mesh_key=f"gt:{r.instance.obj_id}",
                     )
-                    if self.pool.kind == "thread":
-                        WORLDS.checkin(req, WORLDS.checkout(req))
+                    if self.pool.kind == "thread":  # fills the convex-decomposition cache
+                        trial_api().get_world(req.mesh, req.spec)
+                        trial_api().clear_world_cache()  # worlds are per thread: free this one
                 if self.pool.kind == "process":  # each worker builds the first page's world
                     self.pool.start_workers(warm=req).join()
                 log.info("prewarmed in %.2f s", time.perf_counter() - t0)

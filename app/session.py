@@ -30,7 +30,7 @@ from .panels import (
     TrialPanel,
     WhatIfPanel,
 )
-from .replay import ReplayFrame, ReplayPlayer, TrialJob, TrialRequest, trial_api
+from .replay import ReplayPlayer, TrialFrame, TrialJob, TrialRequest, trial_api
 from .scene import SceneView, look_from, outcome_rgb
 from .state import GraspOutcomes, Resolved, Selection, filter_grasps, resolve
 from .trial_pool import TrialPool
@@ -54,7 +54,7 @@ class SessionOptions:
 class _TrialRecord:
     job: TrialJob
     resolved: Resolved
-    frames: list[ReplayFrame] = field(default_factory=list)
+    frames: list[TrialFrame] = field(default_factory=list)
 
 
 class ClientSession:
@@ -504,11 +504,11 @@ class ClientSession:
         base = self._store_outcomes(r)
         return base.at(r.selection.grasp, r.selection.execute_at)
 
-    def _show_frame(self, frame: ReplayFrame, index: int, n: int) -> None:
+    def _show_frame(self, frame: TrialFrame, index: int, n: int) -> None:
         if self._closed:
             return
         display = self._gripper_display
-        links = display.link_poses(frame.q_joints) if display is not None else None
+        links = display.link_poses(frame.joint_q) if display is not None else None
         with self.client.atomic():
             self.view.apply_frame(frame.T_w2g, links, frame.T_w2o)
         total = 0.0  # progress bar: only while the trial still runs (frames being streamed)

@@ -5,8 +5,8 @@ first, then *batch* (an "Evaluate all" of many candidates). ``max_workers`` thre
 lanes and ``interactive_workers`` more serve only the interactive one, so a click starts at
 once even while evaluations or a few other clients keep the others busy.
 
-A thread either runs its trial itself (``kind="thread"``, in a world checked out of
-:data:`app.replay.WORLDS`; all threads share one GIL) or drives a worker process of its own
+A thread either runs its trial itself (``kind="thread"``, in the trial module's world cache,
+which is per thread; all threads share one GIL) or drives a worker process of its own
 (``kind="process"``, the server's default: real parallelism, and a PyBullet crash costs one
 trial, not the server). A worker process streams each recorded frame back over its pipe as the
 trial produces it, takes a cancel between two frames (a client that leaves frees its worker),
@@ -80,7 +80,7 @@ def _child_main(conn: Any) -> None:
             conn.send(("frame", job_id, frame))
 
         try:
-            out, frames, streamed = run_trial_request(req, on_frame=on_frame, own_world=False)
+            out, frames, streamed = run_trial_request(req, on_frame=on_frame)
             conn.send(("done", job_id, out, None if streamed else frames))
         except TrialCancelledError:
             conn.send(("cancelled", job_id))

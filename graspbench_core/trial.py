@@ -64,6 +64,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -88,6 +89,7 @@ __all__ = [
     "PHASES",
     "Outcome",
     "Phase",
+    "TrialFrame",
     "TrialRecording",
     "TrialResult",
     "TrialSettings",
@@ -265,6 +267,23 @@ class TrialSettings:
 
 
 @dataclass(frozen=True)
+class TrialFrame:
+    """One recorded state of a trial (world frame, metres): what a recording holds and what a
+    viewer is streamed while the trial runs (``run_trial(on_frame=...)``)."""
+
+    t_s: float
+    """Simulated time since the trial started."""
+    phase: str
+    """The phase the trial was in."""
+    T_w2g: NDArray[np.float64]
+    """(4, 4) gripper TCP pose."""
+    joint_q: NDArray[np.float64]
+    """(1 + n_followers,) driver then follower joint positions."""
+    T_w2o: NDArray[np.float64]
+    """(4, 4) pose of the physical object."""
+
+
+@dataclass(frozen=True)
 class TrialRecording:
     """States sampled at ``TrialSettings.record_rate_hz`` for replay (world frame, metres)."""
 
@@ -282,6 +301,30 @@ class TrialRecording:
 
     def __len__(self) -> int:
         return len(self.t_s)
+
+    def frames(self) -> list[TrialFrame]:
+        """The samples as :class:`TrialFrame` values, in time order."""
+        return [
+            TrialFrame(
+                float(self.t_s[k]), self.phase[k], self.T_w2g[k], self.joint_q[k], self.T_w2o[k]
+            )
+            for k in range(len(self))
+        ]
+
+    @classmethod
+    def from_frames(
+        cls, frames: list[TrialFrame], joint_names: tuple[str, ...] = ()
+    ) -> TrialRecording:
+        """The recording of ``frames`` (e.g. the frames streamed while a trial ran)."""
+        n_q = len(frames[0].joint_q) if frames else len(joint_names)
+        return cls(
+            t_s=np.array([f.t_s for f in frames], dtype=np.float64),
+            phase=tuple(f.phase for f in frames),
+            T_w2g=np.array([f.T_w2g for f in frames], dtype=np.float64).reshape(-1, 4, 4),
+            joint_q=np.array([f.joint_q for f in frames], dtype=np.float64).reshape(-1, n_q),
+            T_w2o=np.array([f.T_w2o for f in frames], dtype=np.float64).reshape(-1, 4, 4),
+            joint_names=tuple(joint_names),
+        )
 
     def to_json_dict(self) -> dict[str, Any]:
         return {
@@ -359,11 +402,20 @@ class _TrialEnd(Exception):  # noqa: N818 - control flow, not an error
 
 
 # ---------------------------------------------------------------------------------------------
-# World cache: one world per (object mesh, gripper model, physics parameters) per process
+# World cache: one world per (object mesh, gripper model, physics parameters) per thread
 # ---------------------------------------------------------------------------------------------
 
-_WORLDS: OrderedDict[tuple[Any, ...], PhysicsWorld] = OrderedDict()
+_LOCAL = threading.local()
+"""Per-thread world caches: a world (a PyBullet client) is used by one thread at a time, so the
+inspector's thread workers each keep their own, and a worker process has one thread."""
 _MAX_WORLDS = 4
+
+
+def _worlds() -> OrderedDict[tuple[Any, ...], PhysicsWorld]:
+    cache = getattr(_LOCAL, "worlds", None)
+    if cache is None:
+        cache = _LOCAL.worlds = OrderedDict()
+    return cache
 
 
 def _world_key(mesh: trimesh.Trimesh, gripper: GripperSpec, params: PhysicsParams) -> tuple:
@@ -380,25 +432,28 @@ def _world_key(mesh: trimesh.Trimesh, gripper: GripperSpec, params: PhysicsParam
 def get_world(
     mesh: trimesh.Trimesh, gripper: GripperSpec, settings: TrialSettings | None = None
 ) -> PhysicsWorld:
-    """The cached world of (``mesh``, ``gripper``) for ``settings`` (built on first use)."""
+    """The cached world of (``mesh``, ``gripper``) for ``settings`` in this thread (built on
+    first use; the cache is per thread, keyed by mesh content, gripper model and physics)."""
     params = (settings or TrialSettings()).physics
     key = _world_key(mesh, gripper, params)
-    world = _WORLDS.get(key)
+    worlds = _worlds()
+    world = worlds.get(key)
     if world is not None and world.client >= 0:
-        _WORLDS.move_to_end(key)
+        worlds.move_to_end(key)
         return world
     world = PhysicsWorld(mesh, gripper, params, name=mesh_name(mesh))
-    _WORLDS[key] = world
-    while len(_WORLDS) > _MAX_WORLDS:
-        _, old = _WORLDS.popitem(last=False)
+    worlds[key] = world
+    while len(worlds) > _MAX_WORLDS:
+        _, old = worlds.popitem(last=False)
         old.close()
     return world
 
 
 def clear_world_cache() -> None:
-    """Disconnect every cached world."""
-    while _WORLDS:
-        _, w = _WORLDS.popitem()
+    """Disconnect every cached world of this thread."""
+    worlds = _worlds()
+    while worlds:
+        _, w = worlds.popitem()
         w.close()
 
 
@@ -422,7 +477,7 @@ class _Run:
         settings: TrialSettings,
         *,
         record: bool,
-        on_frame: Callable[[dict[str, Any]], None] | None = None,
+        on_frame: Callable[[TrialFrame], None] | None = None,
     ) -> None:
         self.w = world
         self.on_frame = on_frame
@@ -436,7 +491,7 @@ class _Run:
         self.phase: Phase = "spawn"
         self.record = record
         self.rec_every = max(1, round(1.0 / (settings.record_rate_hz * settings.time_step_s)))
-        self.rec: list[tuple[float, str, NDArray, NDArray, NDArray]] = []
+        self.rec: list[TrialFrame] = []
         self.pose_w2o_spawn: PosQuat = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
         """Object pose in the world at the spawn (position, xyzw quaternion)."""
         self.pose_g2o_closed: PosQuat | None = None
@@ -452,17 +507,16 @@ class _Run:
 
     # ---- stepping ------------------------------------------------------------------------
     def _sample(self) -> None:
-        state = (
+        frame = TrialFrame(
             self.n_steps * self.s.time_step_s,
             self.phase,
             self.g.tcp_pose(),
             self.g.joint_positions(),
             self.w.object_pose(),
         )
-        self.rec.append(state)
+        self.rec.append(frame)
         if self.on_frame is not None:
-            keys = ("t_s", "phase", "T_w2g", "joint_q", "T_w2o")
-            self.on_frame(dict(zip(keys, state, strict=True)))
+            self.on_frame(frame)
 
     def step(self) -> None:
         self.g.slave_followers()
@@ -735,24 +789,7 @@ class _Run:
     def recording(self) -> TrialRecording:
         spec = self.g.spec
         names = (spec.driver_joint, *(f[0] for f in spec.follower_joints))
-        if not self.rec:
-            return TrialRecording(
-                t_s=np.zeros(0),
-                phase=(),
-                T_w2g=np.zeros((0, 4, 4)),
-                joint_q=np.zeros((0, len(names))),
-                T_w2o=np.zeros((0, 4, 4)),
-                joint_names=names,
-            )
-        t, ph, Tg, q, To = zip(*self.rec, strict=True)
-        return TrialRecording(
-            t_s=np.asarray(t, dtype=np.float64),
-            phase=tuple(ph),
-            T_w2g=np.stack(Tg),
-            joint_q=np.stack(q),
-            T_w2o=np.stack(To),
-            joint_names=names,
-        )
+        return TrialRecording.from_frames(self.rec, names)
 
 
 def _motion(a: PosQuat, b: PosQuat) -> tuple[float, float]:
@@ -791,7 +828,7 @@ def run_trial(
     settings: TrialSettings | None = None,
     record: bool = False,
     world: PhysicsWorld | None = None,
-    on_frame: Callable[[dict[str, Any]], None] | None = None,
+    on_frame: Callable[[TrialFrame], None] | None = None,
 ) -> TrialResult:
     """Simulate one grasp: the gripper's TCP driven to ``T_w2g`` on the object at ``T_w2o``.
 
@@ -815,10 +852,9 @@ def run_trial(
         A world of this (mesh, gripper) to reuse; default: the per-process cache
         (:func:`get_world`). The reference protocol always builds a fresh one.
     on_frame
-        Called with every recorded state while the trial runs (a dict with ``t_s``, ``phase``,
-        ``T_w2g``, ``joint_q``, ``T_w2o``, as in :class:`TrialRecording`), so a viewer can stream
-        the replay as it is produced; implies ``record``. An exception it raises stops the trial
-        and propagates (a viewer cancels a trial this way).
+        Called with every recorded state (a :class:`TrialFrame`) while the trial runs, so a
+        viewer can stream the replay as it is produced; implies ``record``. An exception it
+        raises stops the trial and propagates (a viewer cancels a trial this way).
 
     Bad poses (NaN, non-rigid), a target far from the object and physics blow-ups give
     ``outcome="error"`` with a ``reason``; a mesh whose convex decomposition fails raises

@@ -13,7 +13,7 @@ import pytest
 import viser
 
 from app.data import WHAT_IF, InspectorData
-from app.replay import ReplayFrame, ReplayPlayer, frames_from_recording
+from app.replay import ReplayPlayer, TrialFrame, frames_from_recording
 from app.session import ClientSession, SessionOptions
 from app.trial_pool import TrialPool
 from graspbench_core.trial import TrialSettings, run_trial
@@ -364,7 +364,7 @@ def test_bad_dataset_page_still_builds(tmp_path: Path, pool) -> None:
 def test_player_plays_in_time_order_and_seeks() -> None:
     shown: list[tuple[int, float]] = []
     eye = np.eye(4)
-    frames = [ReplayFrame(i / 60, "close", eye, np.zeros(1), eye) for i in range(30)]
+    frames = [TrialFrame(i / 60, "close", eye, np.zeros(1), eye) for i in range(30)]
     p = ReplayPlayer(lambda f, i, n: shown.append((i, f.t_s)))
     try:
         p.speed = 2.0

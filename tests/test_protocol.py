@@ -68,14 +68,14 @@ def _turn_in_hand(world, angle_deg: float):
     done = []
 
     def on_frame(frame: dict) -> None:
-        if frame["phase"] != "lift" or done:
+        if frame.phase != "lift" or done:
             return
         done.append(True)
-        T_w2g = np.asarray(frame["T_w2g"])
+        T_w2g = np.asarray(frame.T_w2g)
         a = np.radians(angle_deg)
         Rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
         T_turn = T_w2g @ make_transform(Rx, (0.0, 0.0, 0.0)) @ np.linalg.inv(T_w2g)
-        world.set_object_pose(T_turn @ np.asarray(frame["T_w2o"]))
+        world.set_object_pose(T_turn @ np.asarray(frame.T_w2o))
 
     return on_frame
 

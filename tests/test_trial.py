@@ -167,17 +167,21 @@ def test_frames_stream_while_the_trial_runs_and_a_callback_can_cancel(grippers_d
     a = run_trial(spec, box, np.eye(4), _top_grasp(), 0.06, on_frame=streamed.append)
     rec = a.recording  # on_frame implies a recording: the streamed frames are exactly its rows
     assert a.outcome == "success" and len(streamed) == len(rec) > 10
-    assert [f["phase"] for f in streamed] == list(rec.phase)
+    assert [f.phase for f in streamed] == list(rec.phase)
+    # one frame type: the recording's frames are the streamed ones
+    assert [f.t_s for f in rec.frames()] == [f.t_s for f in streamed]
+    pairs = zip(rec.frames(), streamed, strict=True)
+    assert all(np.array_equal(a.joint_q, b.joint_q) for a, b in pairs)
     for k, frame in enumerate(streamed):
-        assert frame["t_s"] == rec.t_s[k]
-        assert np.array_equal(frame["T_w2g"], rec.T_w2g[k])
-        assert np.array_equal(frame["T_w2o"], rec.T_w2o[k])
+        assert frame.t_s == rec.t_s[k]
+        assert np.array_equal(frame.T_w2g, rec.T_w2g[k])
+        assert np.array_equal(frame.T_w2o, rec.T_w2o[k])
 
     class StopError(Exception):
         pass
 
     def stop_at_close(frame):
-        if frame["phase"] == "close":
+        if frame.phase == "close":
             raise StopError
 
     with pytest.raises(StopError):
