@@ -100,20 +100,10 @@ def _result_of(job: Any, protocol: str) -> Any:
     """The trial's own result of a finished pool job (an ``error`` result when it raised)."""
     if job.outcome is not None and job.outcome.result is not None:
         return job.outcome.result
-    from graspbench_core.trial import TrialResult
+    from graspbench_core.trial import error_result
 
-    return TrialResult(
-        outcome="error",
-        phase="spawn",
-        n_steps=0,
-        wall_time_s=0.0,
-        sim_time_s=0.0,
-        displacement_m=float("nan"),
-        rotation_deg=float("nan"),
-        n_fingers_in_contact=0,
-        reason=job.error or (job.outcome.reason if job.outcome else "") or "trial failed",
-        protocol=protocol,
-    )
+    why = job.error or (job.outcome.reason if job.outcome else "") or "trial failed"
+    return error_result(why, protocol=protocol)
 
 
 class LiveRows:

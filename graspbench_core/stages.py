@@ -29,7 +29,7 @@ from .grasps import GraspSet
 from .grippers import GripperSpec
 from .protocol import TrialSpec, est_trials, gt_trials, library_successes, library_trials
 from .transforms import check_transform
-from .trial import TrialResult, TrialSettings, run_trial
+from .trial import TrialResult, TrialSettings, error_result, run_trial
 
 __all__ = ["InstanceResult", "LibraryResult", "build_library", "evaluate_instance", "run_trials"]
 
@@ -108,18 +108,7 @@ def run_trials(
             )  # fmt: skip
         except Exception as exc:  # a batch goes on with the others
             log.exception("trial %d (%s, grasp %d) failed", k, spec.stage, spec.grasp_id)
-            r = TrialResult(
-                outcome="error",
-                phase="spawn",
-                n_steps=0,
-                wall_time_s=0.0,
-                sim_time_s=0.0,
-                displacement_m=float("nan"),
-                rotation_deg=float("nan"),
-                n_fingers_in_contact=0,
-                reason=f"{type(exc).__name__}: {exc}",
-                protocol=settings.protocol,
-            )
+            r = error_result(f"{type(exc).__name__}: {exc}", protocol=settings.protocol)
         out.append(r)
     return out
 

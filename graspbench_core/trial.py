@@ -94,6 +94,7 @@ __all__ = [
     "TrialResult",
     "TrialSettings",
     "clear_world_cache",
+    "error_result",
     "get_world",
     "reference_settings",
     "run_trial",
@@ -803,12 +804,14 @@ def _fingers(n: int) -> str:
     return f"{n} finger{'' if n == 1 else 's'}"
 
 
-def _error(reason: str, t0: float, protocol: str) -> TrialResult:
+def error_result(reason: str, *, protocol: str = "fast", wall_time_s: float = 0.0) -> TrialResult:
+    """The result of a trial that could not run (bad input, or a failure outside the physics):
+    ``error`` at the spawn, with ``reason``."""
     return TrialResult(
         outcome="error",
         phase="spawn",
         n_steps=0,
-        wall_time_s=time.perf_counter() - t0,
+        wall_time_s=wall_time_s,
         sim_time_s=0.0,
         displacement_m=float("nan"),
         rotation_deg=float("nan"),
@@ -869,7 +872,9 @@ def run_trial(
         if not math.isfinite(width) or width < 0:
             raise ValueError(f"width_m: expected a finite width >= 0, got {width_m!r}")
     except (ValueError, TypeError) as exc:
-        return _error(f"bad input: {exc}", t0, settings.protocol)
+        return error_result(
+            f"bad input: {exc}", protocol=settings.protocol, wall_time_s=time.perf_counter() - t0
+        )
     own_world = settings.protocol == "reference"
     if own_world:
         world = PhysicsWorld(mesh, gripper, settings.physics, name=mesh_name(mesh))

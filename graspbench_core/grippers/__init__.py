@@ -15,9 +15,9 @@ The names below are imported lazily (on first access), so ``import graspbench_co
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from ..lazy import lazy_exports
 from .spec import GRIPPER_NAMES as GRIPPER_NAMES
 from .spec import GRIPPERS_ENV as GRIPPERS_ENV
 from .spec import MIN_WIDTH_M as MIN_WIDTH_M
@@ -58,13 +58,4 @@ __all__ = sorted(
 )  # fmt: skip
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _WHERE:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *_WHERE])
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)
