@@ -19,9 +19,10 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from graspbench_core.trial import TrialFrame
+
 from .data import InspectorData, safe_name
 from .gripper_view import GripperDisplay
-from .replay import TrialFrame
 from .scene import SceneView, outcome_rgb
 from .state import Resolved
 

@@ -31,7 +31,7 @@ from graspbench_core.results_schema import COLUMNS, POSE_ERROR_COLUMNS
 from graspbench_core.store import eval_task_id, library_task_id
 
 from .data import WHAT_IF, InspectorData
-from .replay import TrialRequest
+from .jobs import TrialRequest
 from .state import GraspOutcomes, Resolved
 from .trial_pool import TrialPool
 

@@ -93,7 +93,7 @@ class InspectorServer:
                 d.cached(("gripper_display", sel.gripper), lambda: GripperDisplay(spec))
                 req = None
                 if r.instance is not None:
-                    from .replay import TrialRequest, trial_api
+                    from .jobs import TrialRequest, trial_api
 
                     req = TrialRequest(
                         spec=spec,

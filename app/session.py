@@ -2,7 +2,7 @@
 
 Every client gets a :class:`ClientSession` (per-client state: two browsers choose, run and
 replay independently). GUI callbacks run on viser's thread pool; a session serialises its own
-updates with a lock, runs trials on the server's shared :class:`~app.replay.TrialPool` (never in
+updates with a lock, runs trials on the server's shared :class:`~app.trial_pool.TrialPool` (never in
 the event loop) and plays replays on its own :class:`~app.replay.ReplayPlayer` thread, each
 frame inside ``client.atomic()``. :meth:`close` (client left) cancels its work.
 """
@@ -18,8 +18,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from graspbench_core.trial import TrialFrame
+
 from .data import WHAT_IF, InspectorData
 from .gripper_view import GripperDisplay
+from .jobs import TrialJob, TrialRequest, trial_api
 from .live import LiveRows, evaluate_candidates
 from .panels import (
     ExportPanel,
@@ -30,7 +33,7 @@ from .panels import (
     TrialPanel,
     WhatIfPanel,
 )
-from .replay import ReplayPlayer, TrialFrame, TrialJob, TrialRequest, trial_api
+from .replay import ReplayPlayer
 from .scene import SceneView, look_from, outcome_rgb
 from .state import GraspOutcomes, Resolved, Selection, filter_grasps, resolve
 from .trial_pool import TrialPool

@@ -25,7 +25,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any, Literal
 
-from .replay import (
+from .jobs import (
     TrialCancelledError,
     TrialJob,
     TrialOutcome,

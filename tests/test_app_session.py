@@ -13,10 +13,11 @@ import pytest
 import viser
 
 from app.data import WHAT_IF, InspectorData
-from app.replay import ReplayPlayer, TrialFrame, frames_from_recording
+from app.jobs import frames_from_recording
+from app.replay import ReplayPlayer
 from app.session import ClientSession, SessionOptions
 from app.trial_pool import TrialPool
-from graspbench_core.trial import TrialSettings, run_trial
+from graspbench_core.trial import TrialFrame, TrialSettings, run_trial
 
 GDRNPP = (
     Path(__file__).resolve().parents[1].parent / "shared/data/pose_results/gdrnppso_ycbv-test.csv"

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.replay import TrialRequest, frames_from_recording
+from app.jobs import TrialRequest, frames_from_recording
 from app.trial_pool import TrialPool
 from graspbench_core.grippers import get_gripper
 from graspbench_core.meshes import load_object_mesh

@@ -30,7 +30,7 @@ SCRIPT = textwrap.dedent(
     from app.data import InspectorData
     from app.export import export_replay
     from app.gripper_view import GripperDisplay
-    from app.replay import frames_from_recording
+    from app.jobs import frames_from_recording
     from app.state import Selection, resolve
     from graspbench_core.trial import run_trial
 
