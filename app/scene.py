@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import trimesh
+import viser
 from numpy.typing import NDArray
 
 from graspbench_core.transforms import (
@@ -163,7 +164,7 @@ class SceneView:
     its links and the physical object for one replay frame (callers wrap it in ``atomic()``).
     """
 
-    def __init__(self, scene: Any) -> None:
+    def __init__(self, scene: viser.SceneApi) -> None:
         self.scene = scene
         self._nodes: dict[str, Any] = {}
         self._link_nodes: dict[str, list[Any]] = {}

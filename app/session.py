@@ -13,10 +13,10 @@ import logging
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import pandas as pd
+import viser
 
 from graspbench_core.trial import TrialFrame
 
@@ -25,6 +25,8 @@ from .gripper_view import GripperDisplay
 from .jobs import TrialJob, TrialRequest, trial_api
 from .live import LiveRows, evaluate_candidates
 from .panels import (
+    ChartsPanel,
+    EvaluatePanel,
     ExportPanel,
     InfoPanel,
     OverlayPanel,
@@ -69,7 +71,7 @@ class ClientSession:
 
     def __init__(
         self,
-        client: Any,
+        client: viser.ClientHandle,
         data: InspectorData,
         pool: TrialPool,
         *,
@@ -117,24 +119,12 @@ class ClientSession:
             on_play=self._on_play,
             on_speed=self._on_speed,
         )
-        with gui.add_folder("Evaluate", expand_by_default=False):
-            gui.add_markdown(
-                "Run every candidate at the canonical pose, the GT pose and the estimate "
-                "(fills the outcome colours, the transition filters and the charts)."
-            )
-            self.eval_button = gui.add_button("Evaluate all candidates")
-            self.eval_progress = gui.add_progress_bar(0.0)
-            self.eval_status = gui.add_markdown("")
-        self.eval_button.on_click(lambda e: self.evaluate_all() if e.client is not None else None)
+        self.eval_panel = EvaluatePanel(gui, on_evaluate=self.evaluate_all)
         self.export_panel = ExportPanel(gui, on_export=self.export)
         self.plots: PlotsPanel | None = None
-        if self.options.charts:
-            # plotly ships ~3.5 MB of JavaScript to the page: only when asked for
-            with gui.add_folder("Charts", expand_by_default=False):
-                self.charts_button = gui.add_button("Open charts panel")
-            self.charts_button.on_click(
-                lambda e: self.open_charts() if e.client is not None else None
-            )
+        self.charts_panel = (
+            ChartsPanel(gui, on_open=self.open_charts) if self.options.charts else None
+        )
         self.overlay = OverlayPanel(
             gui, methods=list(data.recon_dirs), on_change=lambda m: self.set_overlay(m)
         )
@@ -541,13 +531,11 @@ class ClientSession:
             return
         r = self.resolved
 
-        def progress(done: int, total: int) -> None:
-            self.eval_progress.value = float(100.0 * done / max(total, 1))
-            self.eval_status.content = f"{done}/{total} trials"
+        progress = self.eval_panel.set_progress
 
         def body() -> None:
             try:
-                self.eval_button.disabled = True
+                self.eval_panel.set_running(True)
                 rows, outcomes = evaluate_candidates(
                     self.data, r, pool=self.pool, progress=progress, cancelled=lambda: self._closed
                 )
@@ -561,15 +549,15 @@ class ClientSession:
                         self._update_candidates(self.resolved)
                     self._update_plots()
                 s_gen = rows[rows["stage"] == "library"]["outcome"].eq("success").mean()
-                self.eval_status.content = (
+                self.eval_panel.set_status(
                     f"done: {len(rows)} trials · S_gen {s_gen:.2f} · S_est "
                     f"{self._s_est(r) if self._s_est(r) is not None else 'n/a'}"
                 )
             except Exception as exc:
                 log.exception("evaluation failed")
-                self.eval_status.content = f"error: {exc}"
+                self.eval_panel.set_status(f"error: {exc}")
             finally:
-                self.eval_button.disabled = False
+                self.eval_panel.set_running(False)
 
         self._eval_thread = threading.Thread(target=body, name="evaluate", daemon=True)
         self._eval_thread.start()
@@ -599,7 +587,8 @@ class ClientSession:
         with self._lock:
             if self.plots is None:
                 self.plots = PlotsPanel(self.client.gui, on_pick=self._on_pick)
-                self.charts_button.disabled = True
+                if self.charts_panel is not None:
+                    self.charts_panel.opened()
                 self._update_plots()
             return self.plots
 

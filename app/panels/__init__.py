@@ -1,5 +1,7 @@
 """GUI panels of the inspector: each a small class owning one viser folder (or side panel)."""
 
+from .charts import ChartsPanel
+from .evaluate import EvaluatePanel
 from .export import ExportPanel
 from .info import InfoPanel
 from .overlay import OverlayPanel
@@ -9,6 +11,8 @@ from .trial import TrialPanel
 from .whatif import WhatIfPanel
 
 __all__ = [
+    "ChartsPanel",
+    "EvaluatePanel",
     "ExportPanel",
     "InfoPanel",
     "OverlayPanel",

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import html
 from collections.abc import Callable
-from typing import Any
+
+import viser
 
 __all__ = ["ExportPanel"]
 
@@ -12,14 +13,14 @@ __all__ = ["ExportPanel"]
 class ExportPanel:
     """Folder "Export". ``on_export()`` returns the folder written (or raises ValueError)."""
 
-    def __init__(self, gui: Any, *, on_export: Callable[[], str]) -> None:
+    def __init__(self, gui: viser.GuiApi, *, on_export: Callable[[], str]) -> None:
         self._on_export = on_export
         with gui.add_folder("Export", expand_by_default=False):
             self.button = gui.add_button("Export replay")
             self.status = gui.add_markdown("")
         self.button.on_click(self._clicked)
 
-    def _clicked(self, event: Any) -> None:
+    def _clicked(self, event: viser.GuiEvent) -> None:
         if event.client is None:
             return
         self.button.disabled = True

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import html
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
+import viser
 
 from graspbench_core.pose_errors import PoseErrors
 
@@ -42,7 +42,7 @@ def problems_markdown(problems: Sequence[str], *, limit: int = 12) -> str:
 class InfoPanel:
     """Folder "Info": what was loaded, problems of the data and of the selection, pose errors."""
 
-    def __init__(self, gui: Any, *, summary: str) -> None:
+    def __init__(self, gui: viser.GuiApi, *, summary: str) -> None:
         with gui.add_folder("Info"):
             self.summary = gui.add_markdown(summary)
             self.gripper = gui.add_markdown("")

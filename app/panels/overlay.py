@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+
+import viser
 
 __all__ = ["OverlayPanel"]
 
@@ -14,7 +15,7 @@ class OverlayPanel:
     """Folder "Reconstruction overlay". ``on_change(method | None)`` on user choice."""
 
     def __init__(
-        self, gui: Any, *, methods: Sequence[str], on_change: Callable[[str | None], None]
+        self, gui: viser.GuiApi, *, methods: Sequence[str], on_change: Callable[[str | None], None]
     ) -> None:
         with gui.add_folder("Reconstruction overlay", expand_by_default=False):
             self.method = gui.add_dropdown(

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import plotly.graph_objects as go
+import viser
 
 from graspbench_core import figures, metrics
 from graspbench_core.vocabulary import OUTCOME_COLORS, OUTCOMES
@@ -109,7 +110,9 @@ class PlotsPanel:
     ``on_pick((scene_id, im_id, inst))`` when the user chooses a worst case.
     """
 
-    def __init__(self, gui: Any, *, on_pick: Callable[[tuple[int, int, int]], None]) -> None:
+    def __init__(
+        self, gui: viser.GuiApi, *, on_pick: Callable[[tuple[int, int, int]], None]
+    ) -> None:
         self._on_pick = on_pick
         self._picks: dict[str, tuple[int, int, int]] = {}
         self._sig: dict[str, object] = {}
@@ -132,7 +135,7 @@ class PlotsPanel:
         self._last: tuple[Any, ...] | None = None
         self.metric.on_update(lambda e: self._redraw() if e.client is not None else None)
 
-    def _picked(self, event: Any) -> None:
+    def _picked(self, event: viser.GuiEvent) -> None:
         if event.client is None:
             return
         key = self._picks.get(event.target.value)

@@ -6,6 +6,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+import viser
 
 from ..state import FILTERS
 
@@ -32,7 +33,7 @@ class SelectionPanel:
 
     def __init__(
         self,
-        gui: Any,
+        gui: viser.GuiApi,
         *,
         images: Sequence[tuple[int, int]],
         grippers: Sequence[str],
@@ -70,7 +71,7 @@ class SelectionPanel:
 
     # ---- events ---------------------------------------------------------------------------
     def _user(self, convert: Callable[[Any], tuple[str, object]]) -> Callable[[Any], None]:
-        def cb(event: Any) -> None:
+        def cb(event: viser.GuiEvent) -> None:
             if event.client is None:  # programmatic update
                 return
             field, value = convert(event.target.value)
@@ -87,7 +88,7 @@ class SelectionPanel:
             return None
         return int(self._grasp_ids[int(np.clip(pos, 0, len(self._grasp_ids) - 1))])
 
-    def _step(self, event: Any) -> None:
+    def _step(self, event: viser.GuiEvent) -> None:
         if event.client is None or not len(self._grasp_ids):
             return
         step = -1 if str(event.target.value).startswith("◀") else 1

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import html
 from collections.abc import Callable
-from typing import Any
+
+import viser
 
 from graspbench_core.vocabulary import OUTCOME_COLORS
 
@@ -47,7 +48,7 @@ class TrialPanel:
 
     def __init__(
         self,
-        gui: Any,
+        gui: viser.GuiApi,
         *,
         on_run: Callable[[], None],
         on_seek: Callable[[int], None],
@@ -77,7 +78,7 @@ class TrialPanel:
             lambda e: on_seek(int(e.target.value)) if e.client is not None else None
         )
 
-        def play(e: Any) -> None:
+        def play(e: viser.GuiEvent) -> None:
             if e.client is None:
                 return
             self._playing = not self._playing

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+
+import viser
 
 __all__ = ["WhatIfPanel"]
 
@@ -16,7 +17,7 @@ class WhatIfPanel:
 
     def __init__(
         self,
-        gui: Any,
+        gui: viser.GuiApi,
         *,
         on_change: Callable[[tuple[float, float, float], tuple[float, float, float]], None],
     ) -> None:
@@ -51,11 +52,11 @@ class WhatIfPanel:
         for h, v in zip(self.r, r_deg, strict=True):
             h.value = float(v)
 
-    def _changed(self, event: Any) -> None:
+    def _changed(self, event: viser.GuiEvent) -> None:
         if event.client is None:
             return
         self._on_change(*self.get())
 
-    def _reset(self, event: Any) -> None:
+    def _reset(self, event: viser.GuiEvent) -> None:
         self.set((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         self._on_change(*self.get())
