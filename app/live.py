@@ -21,6 +21,7 @@ from graspbench_core.protocol import (
     candidate_seed,
     est_trials,
     gt_trials,
+    instance_task_id,
     library_successes,
     library_trials,
     missed_row,
@@ -28,7 +29,7 @@ from graspbench_core.protocol import (
     trial_row,
 )
 from graspbench_core.results_schema import COLUMNS, POSE_ERROR_COLUMNS
-from graspbench_core.store import eval_task_id, library_task_id
+from graspbench_core.store import library_task_id
 
 from .data import WHAT_IF, InspectorData
 from .jobs import TrialRequest
@@ -73,15 +74,7 @@ def row_context(data: InspectorData, r: Resolved, *, library: bool) -> RowContex
     condition = _condition(r)
     errs = r.errors
     return RowContext(
-        task_id=eval_task_id(
-            condition=condition,
-            estimator=s.estimator,
-            gripper=s.gripper,
-            scene_id=inst.scene_id,
-            im_id=inst.im_id,
-            obj_id=inst.obj_id,
-            inst=inst.inst,
-        ),
+        task_id=instance_task_id(condition, s.estimator, s.gripper, inst),
         **common,
         condition=condition,
         estimator=s.estimator,

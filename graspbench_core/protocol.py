@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from .grasps import GraspSet
 from .results_schema import POSE_ERROR_COLUMNS
+from .store import eval_task_id
 
 __all__ = [
     "RowContext",
@@ -40,6 +41,7 @@ __all__ = [
     "candidate_seed",
     "est_trials",
     "gt_trials",
+    "instance_task_id",
     "library_successes",
     "library_trials",
     "missed_row",
@@ -119,6 +121,21 @@ def est_trials(
         TrialSpec("est", int(i), "gt", T_gt, T_est @ grasps.T_o2g[i], float(grasps.width_m[i]))
         for i in G_gt
     ]
+
+
+def instance_task_id(condition: str, estimator: str, gripper: str, instance: Any) -> str:
+    """The evaluation task id of one (condition, estimator, gripper, GT instance): the runner's
+    and the inspector's rows of that instance carry it (``instance``: a
+    :class:`~graspbench_core.bop.dataset.Instance`)."""
+    return eval_task_id(
+        condition=condition,
+        estimator=estimator,
+        gripper=gripper,
+        scene_id=instance.scene_id,
+        im_id=instance.im_id,
+        obj_id=instance.obj_id,
+        inst=instance.inst,
+    )
 
 
 def candidate_seed(seed: int, mesh_source: str, gripper: str, obj_id: int) -> int:

@@ -47,6 +47,7 @@ from .protocol import (
     candidate_seed,
     est_trials,
     gt_trials,
+    instance_task_id,
     library_successes,
     library_trials,
     missed_row,
@@ -54,7 +55,7 @@ from .protocol import (
     trial_row,
 )
 from .results_schema import POSE_ERROR_COLUMNS, empty_rows
-from .store import ResultsStore, eval_task_id, library_task_id
+from .store import ResultsStore, library_task_id
 
 __all__ = [
     "EvalTask",
@@ -470,15 +471,7 @@ def plan_eval_tasks(
             lib_key = (m.planned_on, gripper, inst.obj_id)
             tasks.append(
                 EvalTask(
-                    task_id=eval_task_id(
-                        condition=m.condition,
-                        estimator=m.estimator,
-                        gripper=gripper,
-                        scene_id=inst.scene_id,
-                        im_id=inst.im_id,
-                        obj_id=inst.obj_id,
-                        inst=inst.inst,
-                    ),
+                    task_id=instance_task_id(m.condition, m.estimator, gripper, inst),
                     condition=m.condition,
                     estimator=m.estimator,
                     mesh_source=m.planned_on,
