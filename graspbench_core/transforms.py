@@ -32,6 +32,7 @@ __all__ = [
     "pose_to_pybullet",
     "quat_wxyz_to_matrix",
     "quat_xyzw_to_matrix",
+    "quat_xyzw_to_rows",
     "rotation_about_axis",
     "rotation_angle_deg",
     "wxyz_to_xyzw",
@@ -251,6 +252,15 @@ def _rotate(q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, float, f
         vy + 2.0 * (w * cy + z * cx - x * cz),
         vz + 2.0 * (w * cz + x * cy - y * cx),
     )
+
+
+def quat_xyzw_to_rows(q: tuple[float, float, float, float]) -> tuple[float, ...]:
+    """The rotation of an xyzw quaternion as 9 row-major floats, PyBullet's own conversion
+    (``getMatrixFromQuaternion``, double precision): for per-step checks, where a numpy
+    matrix costs more than the step."""
+    import pybullet as pb  # already loaded wherever a trial runs
+
+    return tuple(pb.getMatrixFromQuaternion(q))
 
 
 def compose_pq(a: PosQuat, b: PosQuat) -> PosQuat:

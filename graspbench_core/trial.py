@@ -81,7 +81,14 @@ from .grippers import GripperSpec
 from .meshes import mesh_content_hash, mesh_name
 from .physics_world import MOUNT_FORCE_N, PhysicsParams, PhysicsWorld
 from .tolerances import tol
-from .transforms import PosQuat, check_transform, compose_pq, invert_pq, pose_to_pybullet
+from .transforms import (
+    PosQuat,
+    check_transform,
+    compose_pq,
+    invert_pq,
+    pose_to_pybullet,
+    quat_xyzw_to_rows,
+)
 from .vocabulary import PHASES, TRIAL_OUTCOMES, Phase, TrialOutcomeName
 
 __all__ = [
@@ -569,7 +576,7 @@ class _Run:
         rotation by less than ``rest_turn_rate_rad_s * hold_rest_s``). Means, because
         squeezed jaws chatter: instantaneous speeds never settle, the average pose does."""
         p, q = self._pose_g2o()
-        tracker.append(p + pb.getMatrixFromQuaternion(q))  # row-major rotation, double
+        tracker.append(p + quat_xyzw_to_rows(q))  # row-major rotation, double
         n = self._rest_n
         if len(tracker) < 2 * n:
             return False

@@ -126,3 +126,15 @@ def test_the_core_has_no_import_cycle_at_module_level():
         if n not in state and visit(n, [n]):
             break
     assert not cycle, " -> ".join(cycle)
+
+
+def test_quaternion_conversions_live_in_transforms():
+    """PROTOCOL.md: convert quaternions in exactly one module."""
+    calls = "getMatrixFromQuaternion|getQuaternionFromEuler|getEulerFromQuaternion"
+    pattern = re.compile(rf"\b({calls})\(")
+    outside = [
+        str(p.relative_to(ROOT))
+        for p in [*_modules("graspbench_core"), *_modules("app")]
+        if p.name != "transforms.py" and pattern.search(p.read_text(encoding="utf-8"))
+    ]
+    assert outside == []
