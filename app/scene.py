@@ -204,14 +204,17 @@ class SceneView:
             "/camera", fov=fov, aspect=aspect, scale=0.08, thickness=0.002, wxyz=wxyz, position=pos
         )
 
-    def set_context(self, meshes: Sequence[tuple[trimesh.Trimesh, NDArray[np.float64]]]) -> None:
-        """The image's other objects, light grey, at their GT poses."""
-        for key in [k for k in self._nodes if k.startswith("ctx")]:
+    def set_context(
+        self, meshes: Sequence[tuple[str, trimesh.Trimesh, NDArray[np.float64]]]
+    ) -> None:
+        """The image's other objects, light grey, at their GT poses: ``(label, mesh, T_w2o)``
+        each, drawn as the node ``/context/<label>`` (the previous context is removed)."""
+        for key in [k for k in self._nodes if k.startswith("ctx:")]:
             self._remove(key)
-        for i, (mesh, T_w2o) in enumerate(meshes):
+        for label, mesh, T_w2o in meshes:
             wxyz, pos = wxyz_xyz(T_w2o)
-            self._nodes[f"ctx{i}"] = self._mesh(
-                f"/context/obj{i}",
+            self._nodes[f"ctx:{label}"] = self._mesh(
+                f"/context/{label}",
                 np.asarray(mesh.vertices, dtype=np.float32),
                 np.asarray(mesh.faces, dtype=np.uint32),
                 color=(205, 205, 210),

@@ -328,22 +328,25 @@ class ClientSession:
             image_key = (s.image,)
             if self._shown.get("image") != image_key:
                 view.set_camera(inst.T_w2c, inst.K)
+                self._shown["image"] = image_key
+                self._shown.pop("object", None)
+            # the context is every other instance of the image: rebuilt when the selected
+            # instance changes too, so the selection is never drawn twice and none is missing
+            context_key = (s.image, inst.inst)
+            if self._shown.get("context") != context_key:
                 ctx = []
                 for other in r.instances:
                     if other.inst == inst.inst:
                         continue
                     try:
-                        ctx.append(
-                            (
-                                self.data.display_mesh("gt", other.obj_id),
-                                other.T_w2c @ other.T_c2o_gt,
-                            )
-                        )
+                        mesh = self.data.display_mesh("gt", other.obj_id)
                     except (FileNotFoundError, ValueError) as exc:
                         self.data.add_problem(f"object {other.obj_id}: {exc}")
+                        continue
+                    label = f"inst{other.inst}_obj{other.obj_id}"
+                    ctx.append((label, mesh, other.T_w2c @ other.T_c2o_gt))
                 view.set_context(ctx)
-                self._shown["image"] = image_key
-                self._shown.pop("object", None)
+                self._shown["context"] = context_key
             if r.poses is None:
                 # no estimate: show the GT object only
                 gt = self.data.display_mesh("gt", inst.obj_id)

@@ -528,3 +528,28 @@ def test_evaluations_are_shared_by_every_tab_and_kept_across_restarts(
     finally:
         c.close()
         c.client.server.stop()
+
+
+def test_the_scene_shows_every_instance_once_after_switches(data, pool) -> None:
+    """Switching instances (and images) rebuilds the grey context: the selection is drawn once
+    (green / red), every other GT instance of the image once in grey, none missing."""
+    s = _session(data, pool)
+    try:
+        image = max(data.images, key=lambda im: len(data.image_instances(*im)))
+        insts = data.image_instances(*image)
+        assert len(insts) >= 4
+        order = [0, 2, 1, 3, 0]
+        for k in order:
+            r = s.select(image=image, inst=k)
+            ctx = sorted(n for n in s.view._nodes if n.startswith("ctx:"))
+            expected = sorted(f"ctx:inst{i.inst}_obj{i.obj_id}" for i in insts if i.inst != k)
+            assert ctx == expected, (k, ctx)
+            assert r.instance.inst == k and "object_gt" in s.view._nodes
+        other = next(im for im in data.images if im != image)
+        s.select(image=other, inst=0)
+        ctx = sorted(n for n in s.view._nodes if n.startswith("ctx:"))
+        n_other = len(data.image_instances(*other))
+        assert len(ctx) == n_other - 1
+    finally:
+        s.close()
+        s.client.server.stop()
