@@ -36,7 +36,7 @@ from .jobs import TrialRequest
 from .state import GraspOutcomes, Resolved
 from .trial_pool import TrialPool
 
-__all__ = ["LiveRows", "evaluate_candidates", "trial_row"]
+__all__ = ["EvaluationCancelledError", "LiveRows", "evaluate_candidates", "row_context"]
 
 
 def _condition(r: Resolved) -> str:
@@ -124,6 +124,10 @@ class LiveRows:
         return df.drop_duplicates(keys, keep="last").reset_index(drop=True)
 
 
+class EvaluationCancelledError(RuntimeError):
+    """An evaluation stopped because its page went away (not a failure)."""
+
+
 def evaluate_candidates(
     data: InspectorData,
     r: Resolved,
@@ -175,7 +179,7 @@ def evaluate_candidates(
             if cancelled():
                 for j in jobs:
                     j.cancel()
-                raise RuntimeError("cancelled")
+                raise EvaluationCancelledError("the page closed during the evaluation")
             job.done.wait()
             result = _result_of(job, settings.protocol)
             rows.append(trial_row(ctx, t, result))

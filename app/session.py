@@ -18,12 +18,13 @@ import numpy as np
 import pandas as pd
 import viser
 
+from graspbench_core import metrics
 from graspbench_core.trial import TrialFrame
 
 from .data import WHAT_IF, InspectorData
 from .gripper_view import GripperDisplay
 from .jobs import TrialJob, TrialRequest, trial_api
-from .live import LiveRows, evaluate_candidates
+from .live import EvaluationCancelledError, LiveRows, evaluate_candidates
 from .panels import (
     ChartsPanel,
     EvaluatePanel,
@@ -234,11 +235,12 @@ class ClientSession:
         )
         return (s.image, s.inst, s.gripper, s.condition, *est)
 
-    def _store_outcomes(self, r: Resolved) -> GraspOutcomes:
-        out = GraspOutcomes()
+    def _instance_rows(self, r: Resolved) -> pd.DataFrame | None:
+        """The known rows (store or shared cache) of ``r``'s instance, gripper, estimator and
+        condition (gt and est stages), None when there are none."""
         df = self.data.known_rows()
         if df is None or r.instance is None or r.selection.estimator == WHAT_IF:
-            return out
+            return None
         inst, s = r.instance, r.selection
         try:
             sub = df[
@@ -252,16 +254,25 @@ class ClientSession:
                 & (df["est_mesh"] == r.est_mesh)
             ]
         except KeyError:
+            return None
+        return sub if len(sub) else None
+
+    def _store_outcomes(self, r: Resolved) -> GraspOutcomes:
+        out = GraspOutcomes()
+        df = self.data.known_rows()
+        sub = self._instance_rows(r)
+        if sub is not None:
+            for stage, target in (("gt", out.gt), ("est", out.est)):
+                part = sub[sub["stage"] == stage]
+                ids, outs = part["grasp_id"].astype(int), part["outcome"].astype(str)
+                target.update(dict(zip(ids, outs, strict=True)))
+        if df is None or r.instance is None:
             return out
-        for stage, target in (("gt", out.gt), ("est", out.est)):
-            part = sub[sub["stage"] == stage]
-            ids, outs = part["grasp_id"].astype(int), part["outcome"].astype(str)
-            target.update(dict(zip(ids, outs, strict=True)))
         lib = df[
             (df["stage"] == "library")
             & (df["mesh_source"] == r.plan_mesh)
-            & (df["gripper"] == s.gripper)
-            & (df["obj_id"] == inst.obj_id)
+            & (df["gripper"] == r.selection.gripper)
+            & (df["obj_id"] == r.instance.obj_id)
         ]
         ids, outs = lib["grasp_id"].astype(int), lib["outcome"].astype(str)
         out.library.update(dict(zip(ids, outs, strict=True)))
@@ -312,11 +323,14 @@ class ClientSession:
         self.info.show_errors(r.errors, s_est=self._s_est(r), note=note)
 
     def _s_est(self, r: Resolved) -> float | None:
-        o = self.outcomes_for(r)
-        gt_ok = [g for g, v in o.gt.items() if v == "success"]
-        if not gt_ok or not all(g in o.est for g in gt_ok):
+        """S_est of ``r`` from the known rows, by the store's own definition
+        (:func:`graspbench_core.metrics.s_est_table`); None when not known (yet) or undefined.
+        This page's Run trial clicks never enter it."""
+        sub = self._instance_rows(r)
+        if sub is None:
             return None
-        return float(np.mean([o.est[g] == "success" for g in gt_ok]))
+        value = metrics.s_est_table(sub)["s_est"]
+        return float(value.iloc[0]) if len(value) and np.isfinite(value.iloc[0]) else None
 
     def _update_scene(self, r: Resolved, display: GripperDisplay | None, *, first: bool) -> None:
         inst = r.instance
@@ -551,11 +565,15 @@ class ClientSession:
                         self._update_panels(self.resolved)
                         self._update_candidates(self.resolved)
                     self._update_plots()
-                s_gen = rows[rows["stage"] == "library"]["outcome"].eq("success").mean()
+                s_gen = metrics.s_gen_table(rows)["s_gen"]  # the store's definitions
+                s_est = self._s_est(r)
                 self.eval_panel.set_status(
-                    f"done: {len(rows)} trials · S_gen {s_gen:.2f} · S_est "
-                    f"{self._s_est(r) if self._s_est(r) is not None else 'n/a'}"
+                    f"done: {len(rows)} trials · S_gen "
+                    f"{float(s_gen.iloc[0]) if len(s_gen) else float('nan'):.2f} · S_est "
+                    f"{'n/a' if s_est is None else f'{s_est:.2f}'}"
                 )
+            except EvaluationCancelledError as exc:  # the tab closed: nothing went wrong
+                log.info("evaluation stopped: %s", exc)
             except Exception as exc:
                 log.exception("evaluation failed")
                 self.eval_panel.set_status(f"error: {exc}")

@@ -336,6 +336,7 @@ def test_runner_and_inspector_give_the_same_outcomes(tmp_path, pool, ycbv_dir, g
         assert r.instance.obj_id == 2 and r.selection.condition == "gt->gt"
         s.evaluate_all(wait=True)
         live = s.live.frame()
+        shown = s._s_est(s.resolved)  # the S_est the page shows for the selection
     finally:
         s.close()
         s.client.server.stop()
@@ -348,6 +349,9 @@ def test_runner_and_inspector_give_the_same_outcomes(tmp_path, pool, ycbv_dir, g
     assert a.astype(str).equals(b.astype(str)), a.compare(b)
     assert s_gen_table(mine)["s_gen"].tolist() == s_gen_table(live)["s_gen"].tolist()
     assert s_est_table(mine)["s_est"].tolist() == s_est_table(live)["s_est"].tolist()
+    stored = s_est_table(mine)
+    value = float(stored.loc[stored["scene_id"] == 54, "s_est"].iloc[0])
+    assert shown == pytest.approx(value) or (shown is None and np.isnan(value))
 
 
 def test_bad_dataset_page_still_builds(tmp_path: Path, pool) -> None:
