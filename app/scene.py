@@ -48,6 +48,8 @@ COLOR_GT = (40, 170, 60)
 """The physical object at its true pose."""
 COLOR_EST = (225, 30, 30)
 """The object at the estimated pose (semi-transparent, never collides)."""
+COLOR_EST_GRIPPER = (185, 35, 35)
+"""The gripper executing the grasp at the estimated pose (a darker red than the EST object)."""
 EST_OPACITY = 0.5
 GHOST_OPACITY = 0.18
 UNTESTED_COLOR = (150, 150, 160)
@@ -302,8 +304,9 @@ class SceneView:
             self._remove(key)
         self._link_nodes, self._ghost_nodes = {}, {}
         for root, nodes, opacity, color in (
-            ("gripper_est", self._link_nodes, None, (70, 90, 200)),
-            ("gripper_gt", self._ghost_nodes, GHOST_OPACITY, (120, 120, 130)),
+            # the design's colours: what is executed at the estimate red, the GT ghost green
+            ("gripper_est", self._link_nodes, None, COLOR_EST_GRIPPER),
+            ("gripper_gt", self._ghost_nodes, GHOST_OPACITY, COLOR_GT),
         ):
             self._nodes[root] = self.scene.add_frame(
                 f"/{root}", axes_length=0.03, axes_radius=0.0015, show_axes=root == "gripper_est"
