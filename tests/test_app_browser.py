@@ -350,3 +350,35 @@ def test_two_pages_get_independent_trials(demo_server, demo_data, browser):
     assert _outcome(a) == oa and _outcome(b) == ob  # neither page saw the other's trial
     a.close()
     b.close()
+
+
+def _context_nodes(page) -> list[str]:
+    # a removed node's entry stays, set to null by React's ref callback on unmount
+    return page.evaluate(
+        "() => Object.entries(window.__viserMutable.nodeRefFromName)"
+        ".filter(([n, ref]) => ref && n.startsWith('/context/') && n.split('/').length === 3)"
+        ".map(([n]) => n).sort()"
+    )
+
+
+def test_scene_graph_holds_every_instance_once_after_switches(demo_server, demo_data, browser):
+    """Issue 14 item 1, in the page: after switching instances, the browser's scene graph has
+    one grey context node per other instance of the image (none twice, none missing)."""
+    from app.panels.selection import instance_label
+
+    image = demo_data.images[0]
+    insts = demo_data.image_instances(*image)
+    assert len(insts) >= 3
+    page = _open(browser, demo_server)
+    try:
+        for k in (1, 2, 0):
+            _choose(page, "Instance", instance_label(k, insts[k].obj_id))
+            want = sorted(f"/context/inst{i.inst}_obj{i.obj_id}" for i in insts if i.inst != k)
+            end = time.perf_counter() + 20
+            got = _context_nodes(page)
+            while got != want and time.perf_counter() < end:
+                time.sleep(0.1)
+                got = _context_nodes(page)
+            assert got == want, (k, got)
+    finally:
+        page.close()
