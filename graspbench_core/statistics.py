@@ -102,8 +102,7 @@ def s_est_ci_table(
 
     Columns: ``by...``, ``n_instances`` (instances with a defined ``S_est``), ``n_points``
     ((instance, gripper) points), ``mean_s_est``, ``ci_low``, ``ci_high``. Instances with an
-    empty ``G_gt`` are left out (they are counted by :func:`graspbench_core.figures`'
-    instance-count table).
+    empty ``G_gt`` are left out (:func:`instance_count_table` counts them).
     """
     by = list(by)
     cols = [*by, "n_instances", "n_points", "mean_s_est", "ci_low", "ci_high"]
