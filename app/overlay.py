@@ -6,6 +6,8 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from .scene import distance_rgb
+
 __all__ = ["COLOR_SCALE_MM", "distance_coloured", "surface_distance_m"]
 
 COLOR_SCALE_MM = 5.0
@@ -29,10 +31,7 @@ def distance_coloured(
     """A copy of ``recon`` with vertex colours from blue (on the GT surface) to red
     (``scale_mm`` or farther), and a one-line markdown summary."""
     d_mm = surface_distance_m(recon.vertices, gt) * 1e3
-    u = np.clip(d_mm / scale_mm, 0.0, 1.0)
-    colors = np.stack(
-        [255 * u, 60 * (1 - np.abs(2 * u - 1)), 255 * (1 - u), np.full_like(u, 255)], axis=1
-    ).astype(np.uint8)
+    colors = distance_rgb(d_mm, scale_mm)
     out = trimesh.Trimesh(recon.vertices.copy(), recon.faces.copy(), process=False)
     out.visual.vertex_colors = colors
     text = (

@@ -19,13 +19,24 @@ from graspbench_core.vocabulary import PHASES
 
 from .jobs import TrialJob
 
-__all__ = ["FRAME_RATE_HZ", "PHASES", "ReplayPlayer"]
+__all__ = ["DEFAULT_SPEED", "FRAME_RATE_HZ", "PHASES", "ReplayPlayer", "phase_starts"]
 
 log = logging.getLogger(__name__)
 
 
 FRAME_RATE_HZ = 30.0
 """Rate the player sends frames at (the browser draws ~20 fps in software rendering)."""
+DEFAULT_SPEED = 0.25
+"""Playback speed (x real time): a trial simulates 0.5-1.5 s, watchable at a quarter speed."""
+
+
+def phase_starts(frames: list[TrialFrame]) -> list[tuple[int, str]]:
+    """``(frame index, phase)`` of the first frame of every phase, in order."""
+    out: list[tuple[int, str]] = []
+    for i, f in enumerate(frames):
+        if not out or out[-1][1] != f.phase:
+            out.append((i, f.phase))
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -52,7 +63,14 @@ class ReplayPlayer:
         self._job: TrialJob | None = None
         self._frames: list[TrialFrame] = []
         self._t_s = 0.0
-        self.speed = 1.0
+        self.speed = DEFAULT_SPEED
+        self.loop = False
+        """Start over at the end (of a finished trial) instead of stopping."""
+        self.pause_on_contact = False
+        """Pause at the first frame where the gripper touches the object (once per load)."""
+        self._contact_paused = False
+        self.on_pause: Callable[[], None] | None = None
+        """Called when the player pauses by itself (first contact)."""
         self.playing = False
         self._wake = threading.Event()
         self._stop = threading.Event()
@@ -68,6 +86,7 @@ class ReplayPlayer:
             self._frames = frames if frames is not None else []
             self._t_s = 0.0
             self._last_index = -1
+            self._contact_paused = False
             self.playing = True
         self._wake.set()
 
@@ -101,12 +120,26 @@ class ReplayPlayer:
             self._last_index = i
         self._show(frames[i], i, len(frames))
 
+    @property
+    def index(self) -> int:
+        """The frame shown last (-1 before the first)."""
+        return self._last_index
+
     def _job_done(self) -> bool:
         return self._job is None or self._job.done.is_set()
 
     def stop(self) -> None:
         self._stop.set()
         self._wake.set()
+
+    def _first_contact(self, frames: list[TrialFrame], shown: int, i: int) -> int | None:
+        """The first frame with a contact in ``(shown, i]`` when the player should pause there."""
+        if not self.pause_on_contact or self._contact_paused:
+            return None
+        for k in range(max(shown + 1, 0), i + 1):
+            if frames[k].contacts:
+                return k
+        return None
 
     # ---- loop -----------------------------------------------------------------------------
     def _loop(self) -> None:
@@ -133,11 +166,24 @@ class ReplayPlayer:
                 if self._t_s >= end:
                     self._t_s = end
                     if self._job_done():
-                        self.playing = False
+                        if self.loop and len(frames) > 1:
+                            self._t_s = frames[0].t_s
+                            self._last_index = -1
+                        else:
+                            self.playing = False
                 t = self._t_s
             i = int(np.searchsorted([f.t_s for f in frames], t, side="right") - 1)
             i = max(i, 0)
             if i != self._last_index:
+                first = self._first_contact(frames, self._last_index, i)
+                if first is not None:  # never skip past the first touch: show it and pause
+                    i = first
+                    with self._lock:
+                        self._t_s = frames[i].t_s
+                        self.playing = False
+                        self._contact_paused = True
+                    if self.on_pause is not None:
+                        self.on_pause()
                 self._last_index = i
                 try:
                     self._show(frames[i], i, len(frames))

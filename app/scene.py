@@ -23,6 +23,7 @@ from graspbench_core.transforms import (
     invert,
     make_transform,
     matrix_to_quat_wxyz,
+    quat_wxyz_to_matrix,
 )
 from graspbench_core.vocabulary import OUTCOME_COLORS
 
@@ -31,10 +32,14 @@ from .gripper_view import GripperDisplay
 __all__ = [
     "COLOR_EST",
     "COLOR_GT",
+    "GT_STYLES",
+    "PARTS",
     "UNTESTED_COLOR",
     "ScenePoses",
     "SceneView",
     "batched_wxyz_xyz",
+    "distance_rgb",
+    "frame_grasp",
     "frustum_fov_aspect",
     "grasp_glyph",
     "hex_to_rgb",
@@ -52,6 +57,25 @@ COLOR_EST_GRIPPER = (185, 35, 35)
 """The gripper executing the grasp at the estimated pose (a darker red than the EST object)."""
 EST_OPACITY = 0.5
 GHOST_OPACITY = 0.18
+GT_TRANSLUCENT_OPACITY = 0.3
+"""The GT object's opacity when drawn translucent (on request, and while the overlay is on)."""
+GT_STYLES: tuple[str, ...] = ("solid", "translucent", "wireframe")
+"""How the GT object is drawn."""
+PARTS: tuple[str, ...] = ("gt", "est", "context", "candidates", "ghost")
+"""What the view's toggles show or hide: the GT object, the estimate (object, its label and the
+error line), the image's other objects, the grasp candidates, the ghost gripper at the GT pose."""
+_PART_NODES: dict[str, tuple[str, ...]] = {
+    "gt": ("object_gt", "label_gt"),
+    "est": ("object_est", "label_est", "error_line"),
+    "context": (),  # every ctx:* node
+    "candidates": ("candidates", "selected"),
+    "ghost": ("gripper_gt",),
+}
+ERROR_LINE_COLOR = (20, 20, 20)
+CONTACT_COLOR = (255, 140, 0)
+"""Contact points of the replay frame shown (orange)."""
+PENETRATION_COLOR = (255, 0, 255)
+"""The deepest penetration point of a collision (magenta)."""
 UNTESTED_COLOR = (150, 150, 160)
 """Grasp candidates without an outcome yet."""
 SELECTED_COLOR = (255, 200, 0)
@@ -134,7 +158,7 @@ def frustum_fov_aspect(K: NDArray[np.float64]) -> tuple[float, float]:
     return float(2.0 * np.arctan2(h / 2.0, fy)), float((w / fx) / (h / fy))
 
 
-def grasp_glyph(*, depth_m: float = 0.03, bar_m: float = 0.0015) -> tuple[NDArray, NDArray]:
+def grasp_glyph(*, depth_m: float = 0.02, bar_m: float = 0.0007) -> tuple[NDArray, NDArray]:
     """A light two-finger glyph in the gripper frame for a **unit** jaw width.
 
     Fingers at ``x = ±0.5`` (scale the instance's x by the grasp width), running from the TCP
@@ -174,6 +198,12 @@ class SceneView:
         self._gripper_key: Any = None
         self._glyph = grasp_glyph()
         self.gripper_pose: NDArray[np.float64] | None = None
+        self.shown: dict[str, bool] = dict.fromkeys(PARTS, True)
+        """Which :data:`PARTS` are visible (the view's toggles)."""
+        self.gt_style = "solid"
+        self._overlay_on = False
+        self._gt: tuple[trimesh.Trimesh, NDArray[np.float64]] | None = None
+        self._gripper_hidden = True
         self._add_static()
 
     # ---- static ---------------------------------------------------------------------------
@@ -222,6 +252,7 @@ class SceneView:
                 color=(205, 205, 210),
                 wxyz=wxyz,
                 position=pos,
+                visible=self.shown["context"],
             )
 
     # ---- objects --------------------------------------------------------------------------
@@ -232,18 +263,12 @@ class SceneView:
         T_w2o_gt: NDArray[np.float64],
         T_w2o_est: NDArray[np.float64],
     ) -> None:
-        """The physical object (green, GT pose) and the estimate (red, semi-transparent)."""
-        self._remove("object_gt")
+        """The physical object (green, GT pose) and the estimate (red, semi-transparent), each
+        with its in-view legend label."""
+        self._remove("label_est")  # a child of the object node: removed first
         self._remove("object_est")
-        wxyz, pos = wxyz_xyz(T_w2o_gt)
-        self._nodes["object_gt"] = self._mesh(
-            "/object_gt",
-            np.asarray(gt_mesh.vertices, dtype=np.float32),
-            np.asarray(gt_mesh.faces, dtype=np.uint32),
-            color=COLOR_GT,
-            wxyz=wxyz,
-            position=pos,
-        )
+        self._gt = (gt_mesh, np.asarray(T_w2o_gt, dtype=np.float64))
+        self._draw_gt()
         wxyz, pos = wxyz_xyz(T_w2o_est)
         self._nodes["object_est"] = self._mesh(
             "/object_est",
@@ -253,7 +278,101 @@ class SceneView:
             opacity=EST_OPACITY,
             wxyz=wxyz,
             position=pos,
+            visible=self.shown["est"],
         )
+        self._nodes["label_est"] = self.scene.add_label(
+            "/object_est/label",
+            "EST: estimated pose (red)",
+            anchor="bottom-left",
+            visible=self.shown["est"],
+        )
+
+    def _draw_gt(self) -> None:
+        """(Re)draw the GT object in the effective style: translucent while the overlay is on
+        (unless drawn as wireframe), else :attr:`gt_style`."""
+        if self._gt is None:
+            return
+        mesh, T_w2o = self._gt
+        node = self._nodes.get("object_gt")
+        if node is not None:  # keep a replay's pose
+            T_w2o = make_transform(_wxyz_to_matrix(node.wxyz), np.asarray(node.position))
+        self._remove("label_gt")
+        self._remove("object_gt")
+        style = self.effective_gt_style()
+        wxyz, pos = wxyz_xyz(T_w2o)
+        self._nodes["object_gt"] = self._mesh(
+            "/object_gt",
+            np.asarray(mesh.vertices, dtype=np.float32),
+            np.asarray(mesh.faces, dtype=np.uint32),
+            color=COLOR_GT,
+            wireframe=style == "wireframe",
+            opacity=GT_TRANSLUCENT_OPACITY if style == "translucent" else None,
+            wxyz=wxyz,
+            position=pos,
+            visible=self.shown["gt"],
+        )
+        self._nodes["label_gt"] = self.scene.add_label(
+            "/object_gt/label",
+            "GT: true pose (green)",
+            anchor="bottom-right",
+            visible=self.shown["gt"],
+        )
+
+    def effective_gt_style(self) -> str:
+        """The GT object's style as drawn now."""
+        if self._overlay_on and self.gt_style == "solid":
+            return "translucent"
+        return self.gt_style
+
+    def set_gt_style(self, style: str) -> None:
+        """Draw the GT object ``solid``, ``translucent`` or as ``wireframe``."""
+        if style not in GT_STYLES:
+            raise ValueError(f"GT style: expected one of {GT_STYLES}, got {style!r}")
+        if style != self.gt_style:
+            self.gt_style = style
+            self._draw_gt()
+
+    def set_visible(self, part: str, visible: bool) -> None:
+        """Show or hide one of :data:`PARTS`."""
+        if part not in PARTS:
+            raise ValueError(f"part: expected one of {PARTS}, got {part!r}")
+        self.shown[part] = bool(visible)
+        keys = _PART_NODES[part] or tuple(k for k in self._nodes if k.startswith("ctx:"))
+        for key in keys:
+            node = self._nodes.get(key)
+            if node is not None and not (part == "ghost" and self._gripper_hidden):
+                node.visible = bool(visible)
+        if part == "est":
+            node = self._nodes.get("error_label")
+            if node is not None:
+                node.visible = bool(visible)
+
+    def set_error_marker(
+        self, T_w2o_gt: NDArray[np.float64], T_w2o_est: NDArray[np.float64], text: str
+    ) -> None:
+        """A line from the GT object's origin to the estimate's, labelled ``text`` (the error)."""
+        self.clear_error_marker()
+        a = np.asarray(T_w2o_gt, dtype=np.float64)[:3, 3]
+        b = np.asarray(T_w2o_est, dtype=np.float64)[:3, 3]
+        self._nodes["error_line"] = self.scene.add_line_segments(
+            "/error_line",
+            np.array([[a, b]], dtype=np.float32),
+            ERROR_LINE_COLOR,
+            thickness=3.0,
+            thickness_units="screen",
+            visible=self.shown["est"],
+        )
+        self._nodes["error_label"] = self.scene.add_label(
+            "/error_label",
+            text,
+            position=(a + b) / 2.0,
+            anchor="top-left",
+            visible=self.shown["est"],
+        )
+
+    def clear_error_marker(self) -> None:
+        self._remove("error_line")
+        self._remove("error_label")
 
     def move_est(self, T_w2o_est: NDArray[np.float64]) -> None:
         node = self._nodes.get("object_est")
@@ -265,14 +384,66 @@ class SceneView:
         if node is not None:
             node.wxyz, node.position = wxyz_xyz(T_w2o_gt)
 
-    def set_overlay(self, mesh: trimesh.Trimesh | None, T_w2o: NDArray[np.float64]) -> None:
-        """A reconstruction with per-vertex colours (distance to GT) at the GT pose, or none."""
+    def set_overlay(
+        self,
+        mesh: trimesh.Trimesh | None,
+        T_w2o: NDArray[np.float64],
+        *,
+        scale_mm: float = 5.0,
+        size_m: float = 0.1,
+    ) -> None:
+        """A reconstruction with per-vertex colours (distance to GT) at the GT pose, with its
+        colour bar (``0`` to ``scale_mm``) standing beside the object, or none. The GT object
+        turns translucent while an overlay is shown (unless drawn as wireframe)."""
         self._remove("overlay")
+        self._remove("colorbar")
+        for key in ("colorbar_low", "colorbar_high"):
+            self._remove(key)
+        on = mesh is not None
+        if on != self._overlay_on:
+            self._overlay_on = on
+            self._draw_gt()
         if mesh is None:
             return
         wxyz, pos = wxyz_xyz(T_w2o)
         self._nodes["overlay"] = self.scene.add_mesh_trimesh(
             "/recon_overlay", mesh, wxyz=wxyz, position=pos
+        )
+        self._add_colorbar(np.asarray(T_w2o, dtype=np.float64)[:3, 3], scale_mm, size_m)
+
+    def _add_colorbar(self, origin: NDArray[np.float64], scale_mm: float, size_m: float) -> None:
+        """A vertical bar of :func:`distance_rgb` colours beside ``origin`` (world frame)."""
+        n = 16
+        u = (np.arange(n) + 0.5) / n
+        height = max(size_m, 0.05)
+        cell = height / n
+        base = origin + np.array([0.6 * height, 0.0, -height / 2.0])
+        positions = np.stack(
+            [np.full(n, base[0]), np.full(n, base[1]), base[2] + u * height], axis=1
+        )
+        box = trimesh.creation.box(extents=(cell * 0.6, cell * 0.6, cell))
+        self._nodes["colorbar"] = self.scene.add_batched_meshes_simple(
+            "/overlay_colorbar",
+            np.asarray(box.vertices, dtype=np.float32),
+            np.asarray(box.faces, dtype=np.uint32),
+            np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+            positions,
+            batched_colors=distance_rgb(u * scale_mm, scale_mm)[:, :3],
+            lod="off",
+            cast_shadow=False,
+            receive_shadow=False,
+        )
+        self._nodes["colorbar_low"] = self.scene.add_label(
+            "/overlay_colorbar_low",
+            "0 mm (on the GT surface)",
+            position=positions[0],
+            anchor="center-left",
+        )
+        self._nodes["colorbar_high"] = self.scene.add_label(
+            "/overlay_colorbar_high",
+            f">= {scale_mm:g} mm from GT",
+            position=positions[-1],
+            anchor="center-left",
         )
 
     # ---- gripper --------------------------------------------------------------------------
@@ -285,6 +456,7 @@ class SceneView:
     ) -> None:
         """The gripper at ``T_w2g_est`` and its ghost at ``T_w2g_gt`` (None hides them)."""
         if display is None or T_w2g_est is None or T_w2g_gt is None:
+            self._gripper_hidden = True
             for key in ("gripper_est", "gripper_gt"):
                 node = self._nodes.get(key)
                 if node is not None:
@@ -292,8 +464,9 @@ class SceneView:
             return
         if self._gripper_key != display.spec.name:
             self._build_gripper(display)
+        self._gripper_hidden = False
         self._nodes["gripper_est"].visible = True
-        self._nodes["gripper_gt"].visible = True
+        self._nodes["gripper_gt"].visible = self.shown["ghost"]
         self.set_gripper_pose(T_w2g_est, link_poses)
         self._nodes["gripper_gt"].wxyz, self._nodes["gripper_gt"].position = wxyz_xyz(T_w2g_gt)
         if link_poses is not None:
@@ -378,6 +551,7 @@ class SceneView:
                 receive_shadow=False,
                 wxyz=wxyz0,
                 position=pos0,
+                visible=self.shown["candidates"],
             )
         if selected is not None and 0 <= selected < len(T_o2g):
             T_w2g = T_w2o @ T_o2g[selected]
@@ -387,9 +561,10 @@ class SceneView:
                 self._glyph[0],
                 self._glyph[1],
                 color=SELECTED_COLOR,
-                scale=(max(float(width_m[selected]), 0.005), 1.6, 1.6),
+                scale=(max(float(width_m[selected]), 0.005), 2.5, 1.3),
                 wxyz=wxyz,
                 position=pos,
+                visible=self.shown["candidates"],
             )
 
     def clear_candidates(self) -> None:
@@ -402,11 +577,55 @@ class SceneView:
         T_w2g: NDArray[np.float64],
         link_poses: Mapping[str, NDArray[np.float64]] | None,
         T_w2o: NDArray[np.float64] | None,
+        contacts_w: NDArray[np.float64] | None = None,
     ) -> None:
-        """One replay frame: gripper pose and links, physical object pose."""
+        """One replay frame: gripper pose and links, physical object pose, and the frame's
+        gripper-object contact points (world frame, m; orange dots; None or empty: none)."""
         self.set_gripper_pose(T_w2g, link_poses)
         if T_w2o is not None:
             self.move_gt(T_w2o)
+        self.set_contacts(contacts_w)
+
+    def set_contacts(self, contacts_w: NDArray[np.float64] | None) -> None:
+        """The contact points of the frame shown (orange), or none."""
+        pts = None if contacts_w is None else np.asarray(contacts_w, dtype=np.float32)
+        if pts is None or not len(pts):
+            node = self._nodes.get("contacts")
+            if node is not None:
+                node.visible = False
+            return
+        node = self._nodes.get("contacts")
+        if node is not None and len(node.points) == len(pts):
+            node.points = pts.reshape(-1, 3)
+            node.visible = True
+            return
+        self._remove("contacts")
+        self._nodes["contacts"] = self.scene.add_point_cloud(
+            "/contacts",
+            pts.reshape(-1, 3),
+            CONTACT_COLOR,
+            point_size=0.006,
+            point_shape="circle",
+        )
+
+    def set_penetration(self, point_w: Sequence[float] | None, text: str = "") -> None:
+        """Mark a collision's deepest penetration point (magenta, labelled ``text``), or none."""
+        self._remove("penetration")
+        self._remove("penetration_label")
+        if point_w is None:
+            return
+        p = np.asarray(point_w, dtype=np.float64)
+        self._nodes["penetration"] = self.scene.add_icosphere(
+            "/penetration",
+            radius=0.004,
+            color=PENETRATION_COLOR,
+            position=p,
+            cast_shadow=False,
+            receive_shadow=False,
+        )
+        self._nodes["penetration_label"] = self.scene.add_label(
+            "/penetration_label", text, position=p, anchor="bottom-right"
+        )
 
     def node_names(self) -> list[str]:
         """Names of the nodes this view owns (for tests)."""
@@ -423,3 +642,28 @@ def look_from(T_w2o: NDArray[np.float64], distance_m: float) -> tuple[NDArray, N
 
 def invert_pose(T: NDArray[np.float64]) -> NDArray[np.float64]:
     return invert(T)
+
+
+def frame_grasp(
+    T_w2g: NDArray[np.float64], distance_m: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """A camera ``(position, look_at, up)`` that frames a grasp: looking at the TCP across the
+    closing direction (along the gripper's y axis), a little from behind the approach."""
+    T = np.asarray(T_w2g, dtype=np.float64)
+    tcp, y, z = T[:3, 3], T[:3, 1], T[:3, 2]
+    direction = y - 0.35 * z
+    direction /= np.linalg.norm(direction)
+    up = -z if abs(z[2]) < 0.95 else np.array([0.0, 0.0, 1.0])
+    return tcp + direction * distance_m, tcp.copy(), up
+
+
+def distance_rgb(d_mm: NDArray[np.float64], scale_mm: float) -> NDArray[np.uint8]:
+    """(N, 4) RGBA of distances: blue at 0 to red at ``scale_mm`` (the overlay's colours)."""
+    u = np.clip(np.asarray(d_mm, dtype=np.float64) / scale_mm, 0.0, 1.0)
+    return np.stack(
+        [255 * u, 60 * (1 - np.abs(2 * u - 1)), 255 * (1 - u), np.full_like(u, 255)], axis=1
+    ).astype(np.uint8)
+
+
+def _wxyz_to_matrix(wxyz: Any) -> NDArray[np.float64]:
+    return quat_wxyz_to_matrix(np.asarray(wxyz, dtype=np.float64))

@@ -34,12 +34,14 @@ from .panels import (
     PlotsPanel,
     SelectionPanel,
     TrialPanel,
+    ViewPanel,
     WhatIfPanel,
 )
-from .replay import ReplayPlayer
-from .scene import SceneView, look_from, outcome_rgb
+from .replay import ReplayPlayer, phase_starts
+from .scene import SceneView, frame_grasp, look_from, outcome_rgb
 from .state import GraspOutcomes, Resolved, Selection, filter_grasps, resolve
 from .trial_pool import TrialPool
+from .trial_story import story_markdown, trial_story
 
 __all__ = ["ClientSession", "SessionOptions"]
 
@@ -119,7 +121,19 @@ class ClientSession:
             on_seek=self.seek,
             on_play=self._on_play,
             on_speed=self._on_speed,
+            on_phase_step=self.step_phase,
+            on_loop=self._on_loop,
+            on_pause_on_contact=self._on_pause_on_contact,
         )
+        self.view_panel = ViewPanel(
+            gui,
+            on_toggle=self.set_visible,
+            on_style=self.set_gt_style,
+            on_frame=self.frame_grasp,
+            on_follow=self._on_follow,
+        )
+        self._follow = False
+        """Re-frame the camera on every selection change (off: keep the user's view)."""
         self.eval_panel = EvaluatePanel(gui, on_evaluate=self.evaluate_all)
         self.export_panel = ExportPanel(gui, on_export=self.export)
         self.plots: PlotsPanel | None = None
@@ -130,6 +144,7 @@ class ClientSession:
             gui, methods=list(data.recon_dirs), on_change=lambda m: self.set_overlay(m)
         )
         self.player = ReplayPlayer(self._show_frame)
+        self.player.on_pause = lambda: self.trial_panel.set_playing(False)
 
         first_estimator = next(iter(data.estimators), WHAT_IF)
         self.selection = Selection(
@@ -200,8 +215,32 @@ class ClientSession:
             except (FileNotFoundError, ValueError) as exc:
                 problems.append(str(exc))
             self.info.show_selection_problems(problems)
+            self._mark_stale_trial()
             self.info.show_status(f"_updated in {1e3 * (time.perf_counter() - t0):.0f} ms_")
             self._update_plots()
+
+    @staticmethod
+    def _trial_key(r: Resolved) -> tuple[object, ...]:
+        """What a trial's outcome depends on: the selection without its filter."""
+        return (*ClientSession._outcome_key(r), r.selection.grasp, r.selection.execute_at)
+
+    def _mark_stale_trial(self) -> None:
+        """A shown trial of another grasp or pose is marked as the previous one's (its replay
+        pauses and its 3D marks go), so no outcome is read as the current selection's."""
+        rec = self.trial
+        if rec is None or self._trial_key(rec.resolved) == self._trial_key(self.resolved):
+            return
+        s = rec.resolved.selection
+        where = "the estimate" if s.execute_at == "est" else "the GT pose"
+        what = f"grasp {s.grasp} at {where}, {s.gripper}, {s.estimator}"
+        if s.estimator == WHAT_IF:
+            what += f" {s.what_if_t_mm} mm / {s.what_if_r_deg} deg"
+        outcome = rec.job.outcome.outcome if rec.job.outcome is not None else None
+        self.player.pause()
+        self.trial_panel.set_playing(False)
+        self.trial_panel.stale(what, outcome)
+        self.view.set_contacts(None)
+        self.view.set_penetration(None)
 
     def _gripper(self, name: str) -> GripperDisplay:
         if self._gripper_display is not None and self._gripper_display.spec.name == name:
@@ -226,7 +265,8 @@ class ClientSession:
             self._outcomes_version[key] = version
         return self.outcomes[key]
 
-    def _outcome_key(self, r: Resolved) -> tuple[object, ...]:
+    @staticmethod
+    def _outcome_key(r: Resolved) -> tuple[object, ...]:
         s = r.selection
         est = (
             (s.estimator, s.what_if_t_mm, s.what_if_r_deg)
@@ -370,9 +410,10 @@ class ClientSession:
                     view.set_objects(gt, gt, T, T)
                     self._shown["object"] = obj_key
                 view.move_est(np.diag([1e-6, 1e-6, 1e-6, 1.0]) @ T)  # hide
+                view.clear_error_marker()
                 view.set_gripper(None, None, None, None)
                 view.clear_candidates()
-                self._place_camera(T, first, self._diameter(inst.obj_id))
+                self._place_camera(T, first or self._follow, self._diameter(inst.obj_id))
                 return
             obj_key = (s.image, inst.inst, r.est_mesh)
             if self._shown.get("object") != obj_key:
@@ -384,10 +425,13 @@ class ClientSession:
                     est = gt
                 view.set_objects(gt, est, r.poses.T_w2o_gt, r.poses.T_w2o_est)
                 self._shown["object"] = obj_key
-                self._place_camera(r.poses.T_w2o_gt, True, self._diameter(inst.obj_id))
+                self._place_camera(
+                    r.poses.T_w2o_gt, first or self._follow, self._diameter(inst.obj_id)
+                )
             else:
                 view.move_gt(r.poses.T_w2o_gt)
                 view.move_est(r.poses.T_w2o_est)
+            view.set_error_marker(r.poses.T_w2o_gt, r.poses.T_w2o_est, self._error_text(r))
             if r.width_m is not None and display is not None:
                 links = display.link_poses_for_width(
                     min(display.spec.max_width_m, r.width_m + 0.01)
@@ -396,6 +440,13 @@ class ClientSession:
             else:
                 view.set_gripper(None, None, None, None)
             self._update_candidates(r)
+
+    @staticmethod
+    def _error_text(r: Resolved) -> str:
+        e = r.errors
+        if e is None:
+            return "estimate"
+        return f"error: {e.te_mm:.1f} mm, {e.re_deg:.1f} deg"
 
     def _update_candidates(self, r: Resolved) -> None:
         if r.grasps is None or r.poses is None or not len(r.grasps):
@@ -462,6 +513,8 @@ class ClientSession:
         with self._lock:
             if self._closed:
                 return None
+            self.view.set_penetration(None)
+            self.view.set_contacts(None)
             r = self.resolved
             try:
                 req = self.trial_request(r)
@@ -495,9 +548,18 @@ class ClientSession:
             f"frame after {first:.0f} ms · {len(job.frames)} frames"
         )
         whole_lift = job.request.settings is not None and not job.request.settings.early_lift_end
+        story = trial_story(job.snapshot(), out.result)
         self.trial_panel.finished(
-            out.outcome, out.reason, stored=stored, timing=timing, whole_lift=whole_lift
+            out.outcome,
+            out.reason,
+            stored=stored,
+            timing=timing,
+            whole_lift=whole_lift,
+            story=story_markdown(story),
         )
+        if story.penetration is not None:
+            part, point_w, depth_m = story.penetration
+            self.view.set_penetration(point_w, f"{part}: {depth_m * 1e3:.1f} mm deep")
         with self._lock:
             o = self.outcomes_for(r)
             target = o.est if r.selection.execute_at == "est" else o.gt
@@ -519,14 +581,16 @@ class ClientSession:
             return
         display = self._gripper_display
         links = display.link_poses(frame.joint_q) if display is not None else None
+        contacts = np.array([xyz for _, xyz in frame.contacts], dtype=np.float64).reshape(-1, 3)
         with self.client.atomic():
-            self.view.apply_frame(frame.T_w2g, links, frame.T_w2o)
+            self.view.apply_frame(frame.T_w2g, links, frame.T_w2o, contacts)
         total = 0.0  # progress bar: only while the trial still runs (frames being streamed)
         job = self.trial.job if self.trial is not None else None
         if job is not None and not job.done.is_set():
             # the longest this trial can simulate (a fast one ends sooner and fills the bar then)
             total = (job.request.settings or trial_api().TrialSettings()).max_sim_time_s
-        self.trial_panel.show_frame(frame.phase, frame.t_s, index, n, total)
+        starts = phase_starts(job.snapshot()) if job is not None else None
+        self.trial_panel.show_frame(frame.phase, frame.t_s, index, n, total, starts)
 
     def seek(self, index: int) -> None:
         self.player.seek(index)
@@ -540,6 +604,60 @@ class ClientSession:
 
     def _on_speed(self, factor: float) -> None:
         self.player.speed = factor
+
+    def _on_loop(self, on: bool) -> None:
+        self.player.loop = on
+
+    def _on_pause_on_contact(self, on: bool) -> None:
+        self.player.pause_on_contact = on
+
+    def step_phase(self, direction: int) -> int | None:
+        """Show the first frame of the previous (-1) or next (+1) phase; returns its index."""
+        frames = self.player.frames()
+        if not frames:
+            return None
+        starts = [i for i, _ in phase_starts(frames)]
+        here = max(self.player.index, 0)
+        if direction > 0:
+            target = next((i for i in starts if i > here), len(frames) - 1)
+        else:
+            target = next((i for i in reversed(starts) if i < here), 0)
+        self.seek(target)
+        return target
+
+    # ---- view -----------------------------------------------------------------------------
+    def set_visible(self, part: str, visible: bool) -> None:
+        """Show or hide a part of the view (:data:`app.scene.PARTS`)."""
+        with self._lock, self.client.atomic():
+            self.view.set_visible(part, visible)
+
+    def set_gt_style(self, style: str) -> None:
+        """Draw the GT object solid, translucent or as wireframe."""
+        with self._lock, self.client.atomic():
+            self.view.set_gt_style(style)
+
+    def _on_follow(self, on: bool) -> None:
+        self._follow = on
+
+    def frame_grasp(self) -> bool:
+        """Point the camera at the selected grasp (False when there is none)."""
+        r = self.resolved
+        if r.T_w2g_exec is None or r.instance is None:
+            return False
+        cam = getattr(self.client, "camera", None)
+        if cam is None:
+            return False
+        pos, target, up = frame_grasp(
+            r.T_w2g_exec, max(0.22, 2.2 * self._diameter(r.instance.obj_id))
+        )
+        try:
+            cam.position = pos
+            cam.look_at = target
+            cam.up_direction = tuple(up)
+        except Exception:  # a client without a camera yet
+            log.debug("camera placement failed", exc_info=True)
+            return False
+        return True
 
     # ---- evaluation of all candidates -----------------------------------------------------
     def evaluate_all(self, *, wait: bool = False) -> None:

@@ -289,6 +289,9 @@ class TrialFrame:
     """(1 + n_followers,) driver then follower joint positions."""
     T_w2o: NDArray[np.float64]
     """(4, 4) pose of the physical object."""
+    contacts: tuple[tuple[str, tuple[float, float, float]], ...] = ()
+    """Gripper-object contacts now: ``(what touches, point on the gripper in the world, m)``
+    per touching link (``finger 1 (name)``, ``palm (name)``; as in reasons)."""
 
 
 @dataclass(frozen=True)
@@ -389,6 +392,9 @@ class TrialResult:
     protocol: str = "fast"
     step_time_s: float = 0.0
     """Wall time spent inside ``stepSimulation`` (the raw physics cost of this trial)."""
+    penetration: tuple[str, tuple[float, float, float], float] | None = None
+    """A ``collision``'s deepest penetration: the gripper part (as in the reason), the point on
+    it in the world (m) and the depth (m); None otherwise."""
     recording: TrialRecording | None = field(default=None, compare=False, repr=False)
 
     def to_json_dict(self) -> dict[str, Any]:
@@ -505,6 +511,9 @@ class _Run:
         self.pose_g2o_closed: PosQuat | None = None
         """Object pose in the TCP frame at the end of closing (position, xyzw quaternion)."""
         self.n_fingers = 0
+        self.penetration_point_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self.penetration: tuple[str, tuple[float, float, float], float] | None = None
+        self._link_names: dict[int, str] = {}
         p_g2com, q_g2com = pose_to_pybullet(self.g.T_g2com)
         self._g2com: PosQuat = (tuple(p_g2com), tuple(q_g2com))
         self._com2o: PosQuat = (tuple((-world.com_o).tolist()), (0.0, 0.0, 0.0, 1.0))
@@ -521,6 +530,7 @@ class _Run:
             self.g.tcp_pose(),
             self.g.joint_positions(),
             self.w.object_pose(),
+            self.contacts(),
         )
         self.rec.append(frame)
         if self.on_frame is not None:
@@ -554,12 +564,22 @@ class _Run:
     # The checks run every few steps, so they work on (position, quaternion) tuples of plain
     # floats (transforms.compose_pq): small numpy arrays cost more than a step without contact.
     def deepest_penetration(self) -> tuple[float, int]:
-        """Deepest gripper-object penetration now (m, 0 when apart) and the gripper link there."""
+        """Deepest gripper-object penetration now (m, 0 when apart) and the gripper link there
+        (its point on the gripper is kept in :attr:`penetration_point_w`)."""
         pts = pb.getClosestPoints(self.g.body, self.w.object, 0.0, physicsClientId=self.c)
         if not pts:
             return 0.0, -1
         deepest = min(pts, key=lambda p: p[8])
+        self.penetration_point_w = tuple(float(x) for x in deepest[5])
         return max(-deepest[8], 0.0), deepest[3]
+
+    def contacts(self) -> tuple[tuple[str, tuple[float, float, float]], ...]:
+        """Gripper-object contact points now, one per touching gripper link (for recordings)."""
+        pts = pb.getContactPoints(self.g.body, self.w.object, physicsClientId=self.c)
+        by_link: dict[int, tuple[float, float, float]] = {}
+        for p in pts:
+            by_link.setdefault(p[3], tuple(float(x) for x in p[5]))
+        return tuple((self.link_name(link), xyz) for link, xyz in sorted(by_link.items()))
 
     def _pose_g2o(self) -> PosQuat:
         """Object frame in the TCP frame now: ``T_g2o`` as (position, xyzw quaternion)."""
@@ -635,6 +655,11 @@ class _Run:
     def link_name(self, link: int) -> str:
         """What a gripper link is, for reasons: ``finger 1 (link name)``, ``palm (base link
         name)`` or ``link <name>`` (knuckles and other non-finger links)."""
+        if link not in self._link_names:
+            self._link_names[link] = self._describe_link(link)
+        return self._link_names[link]
+
+    def _describe_link(self, link: int) -> str:
         c = self.c
         if link < 0:
             name = pb.getBodyInfo(self.g.body, physicsClientId=c)[0].decode()
@@ -647,6 +672,7 @@ class _Run:
 
     def collision(self, depth_m: float, link: int, where: str) -> _TrialEnd:
         """``collision``, naming the penetrating link, its depth and where it happened."""
+        self.penetration = (self.link_name(link), self.penetration_point_w, float(depth_m))
         return _TrialEnd(
             "collision",
             f"{self.link_name(link)} inside the object by {depth_m * 1000:.1f} mm, {where}",
@@ -915,6 +941,7 @@ def run_trial(
             reason=reason,
             protocol=settings.protocol,
             step_time_s=run.step_time_s,
+            penetration=run.penetration if outcome == "collision" else None,
             recording=run.recording() if record else None,
         )
     finally:

@@ -557,3 +557,158 @@ def test_the_scene_shows_every_instance_once_after_switches(data, pool) -> None:
     finally:
         s.close()
         s.client.server.stop()
+
+
+class _Camera:
+    """A client camera standing in for the browser's (position, look_at, up_direction)."""
+
+    def __init__(self) -> None:
+        self.position = (1.0, 2.0, 3.0)
+        self.look_at = (0.0, 0.0, 0.0)
+        self.up_direction = (0.0, 0.0, 1.0)
+
+
+def test_view_toggles_styles_and_the_error_line(data, pool) -> None:
+    """Issue 14 item 3: each part hides and shows; the GT object is drawn as asked, and
+    translucent by itself while an overlay is on; a labelled line joins GT and estimate."""
+    import trimesh
+
+    from app.scene import GT_TRANSLUCENT_OPACITY, PARTS
+
+    s = _session(data, pool)
+    try:
+        r = s.select(estimator=WHAT_IF, condition="gt->gt", what_if_t_mm=(0.0, 12.0, 0.0))
+        nodes = s.view._nodes
+        label = nodes["error_label"]
+        assert label.text == f"error: {r.errors.te_mm:.1f} mm, {r.errors.re_deg:.1f} deg"
+        assert "12.0 mm" in label.text
+        line = np.asarray(nodes["error_line"].points).reshape(2, 3)
+        np.testing.assert_allclose(line[0], r.poses.T_w2o_gt[:3, 3], atol=1e-6)
+        np.testing.assert_allclose(line[1], r.poses.T_w2o_est[:3, 3], atol=1e-6)
+        for part in PARTS:
+            s.set_visible(part, False)
+        assert not nodes["object_gt"].visible and not nodes["object_est"].visible
+        assert not nodes["error_line"].visible and not nodes["gripper_gt"].visible
+        assert not nodes["candidates"].visible and not nodes["selected"].visible
+        assert all(not n.visible for k, n in nodes.items() if k.startswith("ctx:"))
+        assert nodes["gripper_est"].visible  # the executing gripper always shows
+        s.select(inst=1)  # rebuilt nodes keep the toggles
+        assert not s.view._nodes["object_gt"].visible
+        assert all(not n.visible for k, n in s.view._nodes.items() if k.startswith("ctx:"))
+        for part in PARTS:
+            s.set_visible(part, True)
+        assert s.view._nodes["object_gt"].visible and s.view._nodes["gripper_gt"].visible
+        s.set_gt_style("wireframe")
+        assert s.view._nodes["object_gt"].wireframe
+        s.set_gt_style("solid")
+        assert s.view._nodes["object_gt"].opacity is None
+        s.view.set_overlay(trimesh.creation.box(extents=(0.05, 0.05, 0.05)), np.eye(4))
+        assert s.view.effective_gt_style() == "translucent"
+        assert s.view._nodes["object_gt"].opacity == GT_TRANSLUCENT_OPACITY
+        assert {"colorbar", "colorbar_low", "colorbar_high"} <= set(s.view._nodes)
+        s.view.set_overlay(None, np.eye(4))
+        assert s.view._nodes["object_gt"].opacity is None
+        assert "colorbar" not in s.view._nodes
+    finally:
+        s.close()
+        s.client.server.stop()
+
+
+def test_camera_stays_unless_asked_and_frames_the_grasp(data, pool) -> None:
+    """Issue 14 item 3: a selection change keeps the user's camera; "Frame the grasp" looks at
+    the executed TCP; "Re-frame on selection change" follows the selection."""
+    s = _session(data, pool)
+    try:
+        s.client.camera = cam = _Camera()
+        s.select(inst=1)
+        s.select(grasp=2)
+        assert cam.position == (1.0, 2.0, 3.0)
+        assert s.frame_grasp()
+        np.testing.assert_allclose(cam.look_at, s.resolved.T_w2g_exec[:3, 3])
+        assert 0.2 < np.linalg.norm(np.asarray(cam.position) - cam.look_at) < 1.0
+        s._on_follow(True)
+        cam.position = (1.0, 2.0, 3.0)
+        s.select(inst=0)
+        assert tuple(cam.position) != (1.0, 2.0, 3.0)
+    finally:
+        s.close()
+        s.client.server.stop()
+
+
+def test_outcome_panel_explains_with_numbers_and_a_stale_outcome_is_marked(data, pool) -> None:
+    """Issue 14 item 5: after a trial the panel states the first touch and the object's motion
+    per phase from the trial's own frames; a collision names its penetrating part and depth and
+    marks the point in 3D; changing the grasp marks the shown outcome as the previous one's."""
+    s = _session(data, pool)
+    try:
+        _select_a_grasp_that_closes(s)
+        job = s.run_trial()
+        _wait_played(s)
+        story = s.trial_panel.story.content
+        touched = [f for f in job.frames if f.contacts]
+        assert touched, "a trial that closes touches the object"
+        assert f"first touch: **{touched[0].contacts[0][0]}**" in story
+        assert f"t = {touched[0].t_s:.2f} s" in story
+        for phase in {f.phase for f in job.frames}:
+            assert f"| {phase} |" in story
+        # the closing phase's motion equals the frames' own numbers
+        phases = [f.phase for f in job.frames]
+        i = phases.index("close")
+        j = next((k for k in range(i, len(phases)) if phases[k] != "close"), len(phases) - 1)
+        moved = np.linalg.norm(job.frames[j].T_w2o[:3, 3] - job.frames[i].T_w2o[:3, 3]) * 1e3
+        assert f"| close | {i + 1}–{j + 1} | {moved:.1f} mm |" in story
+        s.select(grasp=(s.selection.grasp + 1) % len(s.resolved.grasps))
+        content = s.trial_panel.outcome.content
+        assert f'data-stale-outcome="{job.outcome.outcome}"' in content
+        assert 'data-outcome=""' in content
+        # a collision: part, depth and the magenta point
+        for k in range(len(s.resolved.grasps)):
+            s.select(grasp=k, execute_at="gt")
+            if _direct(s).outcome == "collision":
+                break
+        else:
+            pytest.fail("no candidate of the selection collides")
+        job = s.run_trial()
+        _wait_played(s)
+        pen = job.outcome.result.penetration
+        assert pen is not None and pen[2] > 0
+        assert (
+            f"penetrating: **{pen[0]}**, {pen[2] * 1e3:.1f} mm deep" in s.trial_panel.story.content
+        )
+        assert pen[0] in job.outcome.reason  # the reason names the same part
+        np.testing.assert_allclose(s.view._nodes["penetration"].position, pen[1], atol=1e-6)
+    finally:
+        s.close()
+        s.client.server.stop()
+
+
+def test_replay_defaults_to_quarter_speed_steps_phases_and_pauses_on_contact(data, pool) -> None:
+    """Issue 14 item 4: 0.25x by default; previous / next phase jump to phase starts; with
+    "Pause on first contact" the replay stops at the first frame where the gripper touches."""
+    from app.replay import phase_starts
+
+    s = _session(data, pool)
+    try:
+        assert s.player.speed == 0.25 and s.trial_panel.speed.value == "0.25x"
+        _select_a_grasp_that_closes(s)
+        s.player.speed = 4.0
+        job = s.run_trial()
+        _wait_played(s)
+        starts = phase_starts(job.frames)
+        assert len(starts) >= 3
+        assert "data-phase-marks" in s.trial_panel.phase_marks.content
+        s.seek(0)
+        seen = [s.step_phase(+1) for _ in range(len(starts) - 1)]
+        assert seen == [i for i, _ in starts[1:]]
+        assert s.step_phase(-1) == starts[-2][0]
+        first_touch = next(i for i, f in enumerate(job.frames) if f.contacts)
+        s._on_pause_on_contact(True)
+        s.player.load(job)
+        end = time.perf_counter() + 20
+        while time.perf_counter() < end and s.player.playing:
+            time.sleep(0.02)
+        assert not s.player.playing
+        assert s.player.index == first_touch
+    finally:
+        s.close()
+        s.client.server.stop()

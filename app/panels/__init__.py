@@ -8,6 +8,7 @@ from .overlay import OverlayPanel
 from .plots import PlotsPanel
 from .selection import SelectionPanel
 from .trial import TrialPanel
+from .view import ViewPanel
 from .whatif import WhatIfPanel
 
 __all__ = [
@@ -19,5 +20,6 @@ __all__ = [
     "PlotsPanel",
     "SelectionPanel",
     "TrialPanel",
+    "ViewPanel",
     "WhatIfPanel",
 ]

@@ -1,15 +1,18 @@
-"""Run trial: the button, phase, progress, outcome label and the replay timeline."""
+"""Run trial: the button, phase, progress, outcome label, what happened, and the replay
+timeline with its phase marks and controls."""
 
 from __future__ import annotations
 
+import contextlib
 import html
 from collections.abc import Callable
 
 import viser
+from viser._messages import GuiSliderMark  # viser 1.1 sets slider marks only at creation
 
 from graspbench_core.vocabulary import OUTCOME_COLORS
 
-__all__ = ["SPEEDS", "TrialPanel", "outcome_html", "phase_html"]
+__all__ = ["SPEEDS", "TrialPanel", "outcome_html", "phase_html", "phase_marks_html"]
 
 SPEEDS: dict[str, float] = {"0.1x": 0.1, "0.25x": 0.25, "0.5x": 0.5, "1x": 1.0, "2x": 2.0}
 
@@ -35,6 +38,24 @@ def outcome_html(
     return text + "</div>"
 
 
+def phase_marks_html(starts: list[tuple[int, str]], n: int, current: int) -> str:
+    """The timeline's phases as a strip: each phase's first frame (``data-phase-marks``)."""
+    if not starts:
+        return '<div data-phase-marks=""></div>'
+    cells = []
+    for k, (i, phase) in enumerate(starts):
+        end = starts[k + 1][0] - 1 if k + 1 < len(starts) else n - 1
+        here = i <= current <= end
+        style = "font-weight:bold;text-decoration:underline" if here else ""
+        cells.append(f'<span style="{style}">{html.escape(phase)} {i + 1}&ndash;{end + 1}</span>')
+    names = ",".join(p for _, p in starts)
+    return (
+        f'<div data-phase-marks="{html.escape(names)}" style="font-size:0.85em">'
+        + " · ".join(cells)
+        + "</div>"
+    )
+
+
 def phase_html(phase: str, t_s: float, index: int, n: int) -> str:
     return (
         f'<div data-phase="{html.escape(phase)}">Phase: <b>{html.escape(phase)}</b> '
@@ -54,6 +75,9 @@ class TrialPanel:
         on_seek: Callable[[int], None],
         on_play: Callable[[bool], None],
         on_speed: Callable[[float], None],
+        on_phase_step: Callable[[int], None] = lambda d: None,
+        on_loop: Callable[[bool], None] = lambda on: None,
+        on_pause_on_contact: Callable[[bool], None] = lambda on: None,
     ) -> None:
         with gui.add_folder("Trial"):
             self.run_button = gui.add_button("Run trial", hint="simulate the selected grasp")
@@ -66,12 +90,22 @@ class TrialPanel:
             self.phase = gui.add_html('<div data-phase="">Phase: –</div>')
             self.progress = gui.add_progress_bar(0.0, animated=False)
             self.outcome = gui.add_html(outcome_html(None))
+            self.story = gui.add_markdown("")
             self.timeline = gui.add_slider(
                 "Timeline", min=0, max=1, step=1, initial_value=0, disabled=True
             )
+            self.phase_marks = gui.add_html(phase_marks_html([], 0, 0))
             self.play_button = gui.add_button("Play / pause", disabled=True)
-            self.speed = gui.add_dropdown("Speed", tuple(SPEEDS), initial_value="1x")
+            self.phase_step = gui.add_button_group("Phase", ("◀ previous", "next ▶"))
+            self.speed = gui.add_dropdown("Speed", tuple(SPEEDS), initial_value="0.25x")
+            self.loop = gui.add_checkbox("Loop", initial_value=False, hint="replay from the start")
+            self.pause_on_contact = gui.add_checkbox(
+                "Pause on first contact",
+                initial_value=False,
+                hint="stop the replay at the first frame where the gripper touches the object",
+            )
             self.timing = gui.add_markdown("")
+        self._marks_key: tuple[tuple[int, str], ...] = ()
         self._playing = False
         self.run_button.on_click(lambda e: on_run() if e.client is not None else None)
         self.timeline.on_update(
@@ -88,6 +122,19 @@ class TrialPanel:
         self.speed.on_update(
             lambda e: on_speed(SPEEDS[e.target.value]) if e.client is not None else None
         )
+        self.phase_step.on_click(
+            lambda e: (
+                on_phase_step(-1 if str(e.target.value).startswith("◀") else 1)
+                if e.client is not None
+                else None
+            )
+        )
+        self.loop.on_update(
+            lambda e: on_loop(bool(e.target.value)) if e.client is not None else None
+        )
+        self.pause_on_contact.on_update(
+            lambda e: on_pause_on_contact(bool(e.target.value)) if e.client is not None else None
+        )
 
     def set_playing(self, playing: bool) -> None:
         self._playing = playing
@@ -97,9 +144,11 @@ class TrialPanel:
         self.progress.value = 0.0
         self.progress.animated = True
         self.outcome.content = '<div data-outcome="running">Outcome: running…</div>'
+        self.story.content = ""
         self.phase.content = '<div data-phase="">Phase: starting</div>'
         self.timeline.disabled = True
         self.play_button.disabled = True
+        self._set_marks([], 0, 0)
 
     def finished(
         self,
@@ -109,6 +158,7 @@ class TrialPanel:
         stored: str | None,
         timing: str,
         whole_lift: bool = False,
+        story: str = "",
     ) -> None:
         self.run_button.disabled = False
         self.progress.animated = False
@@ -122,16 +172,51 @@ class TrialPanel:
         self.outcome.content = outcome_html(
             outcome, reason=reason, stored=stored, protocol_note=note
         )
+        self.story.content = story
         self.timing.content = timing
 
-    def show_frame(self, phase: str, t_s: float, index: int, n: int, sim_total_s: float) -> None:
+    def stale(self, what: str, outcome: str | None) -> None:
+        """The shown trial belongs to an earlier selection (``what``): say so, keep its replay."""
+        if outcome is None:
+            self.outcome.content = outcome_html(None)
+        else:
+            color = OUTCOME_COLORS.get(outcome, "#000000")
+            self.outcome.content = (
+                f'<div data-outcome="" data-stale-outcome="{html.escape(outcome)}">'
+                f"Outcome: – <i>(not run for this selection)</i><br>"
+                f'<span style="font-size:0.85em;color:#666">previous trial ({html.escape(what)}): '
+                f'<b style="color:{color}">{html.escape(outcome)}</b></span></div>'
+            )
+        self.story.content = ""
+
+    def show_frame(
+        self,
+        phase: str,
+        t_s: float,
+        index: int,
+        n: int,
+        sim_total_s: float,
+        starts: list[tuple[int, str]] | None = None,
+    ) -> None:
         self.phase.content = phase_html(phase, t_s, index, n)
+        if starts is not None:
+            self._set_marks(starts, n, index)
         if sim_total_s > 0:
             self.progress.value = float(min(100.0, 100.0 * t_s / sim_total_s))
         self.timeline.max = max(n - 1, 1)
         self.timeline.value = index
         self.timeline.disabled = n <= 1
         self.play_button.disabled = n <= 1
+
+    def _set_marks(self, starts: list[tuple[int, str]], n: int, index: int) -> None:
+        """Phase marks on the timeline (once per phase list) and the phase strip below it."""
+        self.phase_marks.content = phase_marks_html(starts, n, index)
+        key = tuple(starts)
+        if key != self._marks_key:
+            self._marks_key = key
+            # a private prop of viser 1.1's slider (cosmetic; the strip below says the same)
+            with contextlib.suppress(Exception):
+                self.timeline._marks = tuple(GuiSliderMark(float(i), p) for i, p in starts)
 
     def clear(self) -> None:
         self.run_button.disabled = False
@@ -142,3 +227,5 @@ class TrialPanel:
         self.timeline.disabled = True
         self.play_button.disabled = True
         self.timing.content = ""
+        self.story.content = ""
+        self._set_marks([], 0, 0)
