@@ -11,6 +11,7 @@ import numpy as np
 import viser
 
 from .data import InspectorData
+from .first_view import first_view_scout
 from .session import ClientSession, SessionOptions
 from .trial_pool import TrialPool
 
@@ -51,6 +52,8 @@ class InspectorServer:
             kind=worker_kind,  # type: ignore[arg-type]
             interactive_workers=interactive_workers,
         )
+        self.scout = first_view_scout(data, self.pool)
+        """Finds the first view every new page opens on (:mod:`app.first_view`)."""
         self.sessions: dict[int, ClientSession] = {}
         self._lock = threading.Lock()
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
@@ -88,6 +91,12 @@ class InspectorServer:
                 sel = Selection(image=d.images[0], gripper=d.gripper_names()[0])
                 if est:
                     sel = sel.with_(estimator=est, condition=d.conditions(est)[0])
+                if self.options.first_view:  # where new pages open
+                    found = self.scout.known()
+                    start = found.selection if found is not None else None
+                    if start is None and d.store_path is None:
+                        start = self.scout.fallback()
+                    sel = start or sel
                 r = resolve(d, sel)
                 spec = d.gripper(sel.gripper)
                 d.cached(("gripper_display", sel.gripper), lambda: GripperDisplay(spec))
@@ -111,6 +120,9 @@ class InspectorServer:
                 log.info("prewarmed in %.2f s", time.perf_counter() - t0)
             except Exception:
                 log.exception("prewarm failed (the page computes on demand)")
+            finally:
+                if self.options.first_view:
+                    self.scout.start()
 
         thread = threading.Thread(target=body, name="prewarm", daemon=True)
         thread.start()

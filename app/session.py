@@ -21,10 +21,12 @@ import viser
 from graspbench_core import metrics
 from graspbench_core.trial import TrialFrame
 
+from .background import Evaluation, background_evaluations, evaluation_key
 from .data import WHAT_IF, InspectorData
+from .first_view import FirstView, first_view_scout
 from .gripper_view import GripperDisplay
 from .jobs import TrialJob, TrialRequest, trial_api
-from .live import EvaluationCancelledError, LiveRows, evaluate_candidates
+from .live import LiveRows
 from .panels import (
     ChartsPanel,
     EvaluatePanel,
@@ -56,6 +58,11 @@ class SessionOptions:
     """Folder exports are written to."""
     charts: bool = True
     """Add the plotly side panel (ships ~3.5 MB of JavaScript to each client)."""
+    auto_evaluate: bool = True
+    """Compute the outcomes of the selection's candidates in the background when they are not
+    known (the transition filters fill without a click)."""
+    first_view: bool = True
+    """Open on the first view worth looking at (:mod:`app.first_view`)."""
 
 
 @dataclass
@@ -93,7 +100,13 @@ class ClientSession:
         self.live = LiveRows()
         self.trial: _TrialRecord | None = None
         self.trial_history: list[tuple[Resolved, str]] = []
-        self._eval_thread: threading.Thread | None = None
+        self.evaluations = background_evaluations(data, pool)
+        self._eval_token = self.evaluations.token()
+        self._following: Evaluation | None = None
+        """The background evaluation this page follows (its selection's)."""
+        self._touched = False
+        """The user (or a caller of :meth:`select`) chose something: the page stays there."""
+        self.first_view: FirstView | None = None
         self._shown: dict[str, object] = {}
         self._gripper_display: GripperDisplay | None = None
         self.view = SceneView(client.scene)
@@ -153,9 +166,24 @@ class ClientSession:
             estimator=first_estimator,
             condition=data.conditions(first_estimator)[0],
         )
+        self._scout = first_view_scout(data, pool) if self.options.first_view else None
+        if self._scout is not None:
+            self.first_view = self._scout.known()
+            start = (
+                self.first_view.selection
+                if self.first_view is not None
+                else self._scout.fallback()
+                if data.store_path is None
+                else None
+            )
+            if start is not None:
+                self.selection = start
         self.resolved: Resolved = Resolved(selection=self.selection)
         self.info.show_data_problems(data.problems)
+        self._show_first_view_note()
         self.refresh(first=True)
+        if self._scout is not None and self.first_view is None:
+            self._scout.subscribe(self._on_first_view)
 
     # ---- selection ------------------------------------------------------------------------
     def _on_select(self, name: str, value: object) -> None:
@@ -184,11 +212,54 @@ class ClientSession:
         self.select(image=(key[0], key[1]), inst=key[2], grasp=0)
 
     def select(self, **changes: object) -> Resolved:
-        """Apply selection changes and refresh the scene and panels; returns the resolution."""
+        """Apply selection changes and refresh the scene and panels; returns the resolution.
+        The page stays on what was chosen (a first view found later does not move it)."""
+        self._touched = True
+        return self._apply(**changes)
+
+    def _apply(self, **changes: object) -> Resolved:
         with self._lock:
             self.selection = self.selection.with_(**changes)
             self.refresh()
             return self.resolved
+
+    # ---- first view -----------------------------------------------------------------------
+    def _on_first_view(self, found: FirstView | None) -> None:
+        """The scout ended: an untouched page moves to what it found."""
+        if self._closed:
+            return
+        self.first_view = found
+        if found is not None and not self._touched:
+            s = found.selection
+            self._apply(
+                image=s.image,
+                inst=s.inst,
+                gripper=s.gripper,
+                estimator=s.estimator,
+                condition=s.condition,
+                grasp_filter=s.grasp_filter,
+                grasp=0,
+            )
+        self._show_first_view_note()
+
+    def _show_first_view_note(self) -> None:
+        scout = self._scout
+        if scout is None:
+            return
+        if self.first_view is not None:
+            text = f"**First view**: {self.first_view.describe()}."
+        elif scout.done.is_set() or self.data.store_path is not None:
+            text = (
+                "_No known selection shows grasps that hold at the GT pose and fail at the "
+                "estimate yet: evaluate more (Evaluate folder) or run `graspbench run`._"
+            )
+        else:
+            text = (
+                "_Looking for grasps that hold at the GT pose and fail at the estimate "
+                "(evaluating likely selections in the background; the page moves there unless "
+                "you choose something first)…_"
+            )
+        self.info.show_first_view(text)
 
     # ---- refresh --------------------------------------------------------------------------
     def refresh(self, *, first: bool = False) -> None:
@@ -200,6 +271,7 @@ class ClientSession:
             r = resolve(self.data, self.selection)
             self.selection = r.selection
             self.resolved = r
+            self._auto_evaluate(r)  # before the panels: their hints say it runs
             problems = list(r.problems)
             display = None
             try:
@@ -344,7 +416,9 @@ class ClientSession:
             r = resolve(self.data, s)
             self.resolved = r
         text = "no candidates"
-        if n:
+        if n and not len(ids):
+            text = f"**no grasp passes the filter**: {self._empty_filter_hint(r, outcomes)}"
+        elif n:
             w = r.width_m or 0.0
             gt_o = outcomes.gt.get(s.grasp, "–")
             est_o = outcomes.est.get(s.grasp, "–")
@@ -361,6 +435,48 @@ class ClientSession:
         elif s.estimator == WHAT_IF:
             note = "what-if: GT pose plus the sliders' error"
         self.info.show_errors(r.errors, s_est=self._s_est(r), note=note)
+
+    def _empty_filter_hint(self, r: Resolved, o: GraspOutcomes) -> str:
+        """Why no candidate passes the selection's filter, and what to do."""
+        f = r.selection.grasp_filter
+        where = "estimate" if r.selection.execute_at == "est" else "GT pose"
+        ev = self._following
+        if ev is not None and ev.running and ev.key == evaluation_key(r):
+            return (
+                f"outcomes are being computed in the background ({ev.done_trials}/"
+                f"{max(ev.total_trials, ev.done_trials)} trials); the list fills when they are "
+                "done"
+            )
+        if r.selection.estimator == WHAT_IF and f not in ("all", "untested"):
+            return (
+                "a what-if pose is not evaluated in the background: pick a grasp with the "
+                "filter `all` and press Run trial"
+            )
+        if not (o.library or o.gt or o.est):
+            return "no outcomes known yet: press **Evaluate all candidates** (Evaluate folder)"
+        lib_ok = sum(v == "success" for v in o.library.values())
+        gt_ok = sum(v == "success" for v in o.gt.values())
+        if f.startswith("gt success"):
+            if o.library and lib_ok == 0:
+                return (
+                    "no candidate holds even at the canonical pose on the planning mesh "
+                    "(S_gen 0): try another gripper"
+                )
+            if gt_ok == 0:
+                return "no grasp holds at the GT pose (G_gt is empty): try another gripper"
+            if f == "gt success -> est fail":
+                return (
+                    f"all {gt_ok} grasps that hold at the GT pose also hold at the estimate (its "
+                    "error is harmless here): try an estimate with a larger error (Charts: worst "
+                    "cases) or the what-if sliders"
+                )
+            return f"all {gt_ok} grasps that hold at the GT pose fail at the estimate"
+        if f == "untested":
+            return f"every candidate has an outcome at the {where}"
+        if f == "gt fail":
+            return "every tested grasp holds at the GT pose"
+        tested = len(o.est if r.selection.execute_at == "est" else o.gt)
+        return f"no candidate ended as `{f}` at the {where} ({tested} tested there)"
 
     def _s_est(self, r: Resolved) -> float | None:
         """S_est of ``r`` from the known rows, by the store's own definition
@@ -528,6 +644,7 @@ class ClientSession:
                 return None
             if self.trial is not None and not self.trial.job.done.is_set():
                 self.trial.job.cancel()
+            self._touched = True  # the user is working here: a first view found later waits
             self.trial_panel.running()
             job = self.pool.submit(req)
             self.trial = _TrialRecord(job=job, resolved=r)
@@ -660,48 +777,103 @@ class ClientSession:
         return True
 
     # ---- evaluation of all candidates -----------------------------------------------------
-    def evaluate_all(self, *, wait: bool = False) -> None:
-        """Run every candidate (library, gt, est stages) in the background."""
-        if self._eval_thread is not None and self._eval_thread.is_alive():
+    def _auto_evaluate(self, r: Resolved) -> None:
+        """Follow (or start) the background evaluation of ``r`` when its outcomes are unknown;
+        stop following one of an earlier selection."""
+        if not self.options.auto_evaluate:
             return
-        r = self.resolved
+        evaluable = (
+            r.selection.estimator != WHAT_IF
+            and r.instance is not None
+            and r.poses is not None
+            and r.grasps is not None
+            and len(r.grasps) > 0
+        )
+        ev = self._following
+        if ev is not None and ev.running and evaluable and ev.key == evaluation_key(r):
+            return
+        if ev is not None:
+            ev.unfollow(self._eval_token)
+            self._following = None
+            self.eval_panel.set_running(False)
+        if evaluable and self._instance_rows(r) is None:
+            self._follow_evaluation(r)
 
-        progress = self.eval_panel.set_progress
+    def _follow_evaluation(self, r: Resolved) -> Evaluation:
+        prev = self._following
+        if prev is not None and prev.key != evaluation_key(r):
+            prev.unfollow(self._eval_token)
+        self.eval_panel.set_running(True)
+        self.eval_panel.set_status("_starting…_")
+        ev = self.evaluations.start(
+            r, self._eval_token, on_progress=self._eval_progress, on_done=self._eval_done
+        )
+        self._following = ev
+        return ev
 
-        def body() -> None:
-            try:
-                self.eval_panel.set_running(True)
-                rows, outcomes = evaluate_candidates(
-                    self.data, r, pool=self.pool, progress=progress, cancelled=lambda: self._closed
-                )
-                self.data.record_rows(rows)  # the shared results cache: every tab sees them
-                with self._lock:
-                    self.outcomes[self._outcome_key(r)] = outcomes
-                    self._outcomes_version[self._outcome_key(r)] = self.data.rows_version
-                    self.live.extend(rows)
-                    if r.selection == self.resolved.selection:
-                        self._update_panels(self.resolved)
-                        self._update_candidates(self.resolved)
-                    self._update_plots()
-                s_gen = metrics.s_gen_table(rows)["s_gen"]  # the store's definitions
-                s_est = self._s_est(r)
-                self.eval_panel.set_status(
-                    f"done: {len(rows)} trials · S_gen "
-                    f"{float(s_gen.iloc[0]) if len(s_gen) else float('nan'):.2f} · S_est "
-                    f"{'n/a' if s_est is None else f'{s_est:.2f}'}"
-                )
-            except EvaluationCancelledError as exc:  # the tab closed: nothing went wrong
-                log.info("evaluation stopped: %s", exc)
-            except Exception as exc:
-                log.exception("evaluation failed")
-                self.eval_panel.set_status(f"error: {exc}")
-            finally:
+    def _eval_progress(self, ev: Evaluation) -> None:
+        if ev is self._following and not self._closed:
+            self.eval_panel.set_progress(ev.done_trials, ev.total_trials)
+
+    def _eval_done(self, ev: Evaluation) -> None:
+        if self._closed:
+            return
+        with self._lock:
+            if ev is self._following:
+                self._following = None
                 self.eval_panel.set_running(False)
+            if ev.error:
+                if ev.error != "cancelled":
+                    self.eval_panel.set_status(f"error: {ev.error}")
+                return
+            key = self._outcome_key(ev.resolved)
+            if self.data.store_path is None:
+                self.outcomes.pop(key, None)  # rebuilt from the shared cache (+ clicks)
+            elif ev.outcomes is not None:  # a store is never written: keep them in the page
+                o = GraspOutcomes(
+                    library=dict(ev.outcomes.library),
+                    gt=dict(ev.outcomes.gt),
+                    est=dict(ev.outcomes.est),
+                )
+                for (where, grasp), outcome in self._clicked.get(key, {}).items():
+                    (o.est if where == "est" else o.gt)[grasp] = outcome
+                self.outcomes[key] = o
+                self._outcomes_version[key] = self.data.rows_version
+            self.live.extend(ev.rows)
+            current = evaluation_key(self.resolved) == ev.key
+            if current:
+                self._update_panels(self.resolved)
+                self._update_candidates(self.resolved)
+            self._update_plots()
+        s_gen = metrics.s_gen_table(ev.rows)["s_gen"]  # the store's definitions
+        s_est = self._s_est(ev.resolved)
+        if current:
+            self.eval_panel.set_status(
+                f"done: {len(ev.rows)} trials · S_gen "
+                f"{float(s_gen.iloc[0]) if len(s_gen) else float('nan'):.2f} · S_est "
+                f"{'n/a' if s_est is None else f'{s_est:.2f}'}"
+            )
 
-        self._eval_thread = threading.Thread(target=body, name="evaluate", daemon=True)
-        self._eval_thread.start()
+    def evaluate_all(self, *, wait: bool = False) -> Evaluation | None:
+        """Run every candidate of the selection (library, gt, est stages) in the background,
+        even when its outcomes are known (a rerun replaces them in the shared cache)."""
+        with self._lock:
+            r = self.resolved
+            if r.instance is None or r.grasps is None or r.poses is None:
+                self.eval_panel.set_status("nothing to evaluate: " + "; ".join(r.problems))
+                return None
+            if r.selection.estimator == WHAT_IF:
+                self.eval_panel.set_status(
+                    "nothing to evaluate: a what-if pose is not an estimator's result"
+                )
+                return None
+            ev = self._following
+            if ev is None or not ev.running or ev.key != evaluation_key(r):
+                ev = self._follow_evaluation(r)
         if wait:
-            self._eval_thread.join()
+            ev.finished.wait()
+            # the page's own callback ran in the evaluation thread before ``finished``
+        return ev
 
     # ---- plots and export -----------------------------------------------------------------
     def _rows_for_plots(self) -> pd.DataFrame | None:
@@ -792,8 +964,13 @@ class ClientSession:
 
     # ---- lifetime -------------------------------------------------------------------------
     def close(self) -> None:
-        """The client left: stop its replay, cancel its trial."""
+        """The client left: stop its replay, cancel its trial, stop following evaluations (one
+        nobody else follows stops between trials)."""
         self._closed = True
+        if self._following is not None:
+            self._following.unfollow(self._eval_token)
+        if self._scout is not None:
+            self._scout.unsubscribe(self._on_first_view)
         self.player.stop()
         if self.trial is not None:
             self.trial.job.cancel()

@@ -24,6 +24,7 @@ import math
 import os
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -103,8 +104,20 @@ def convex_decomposition(mesh: trimesh.Trimesh, *, name: str = "mesh") -> Path:
     out = _cache_root() / f"{key}.obj"
     if out.is_file() and out.stat().st_size > 0:
         return out
+    # one decomposition per process at a time: threads (the inspector's thread workers) must
+    # not share the temporary file, and V-HACD is not known to be thread-safe
+    with _DECOMPOSE_LOCK:
+        if out.is_file() and out.stat().st_size > 0:
+            return out
+        return _decompose(mesh, name, out)
+
+
+_DECOMPOSE_LOCK = threading.Lock()
+
+
+def _decompose(mesh: trimesh.Trimesh, name: str, out: Path) -> Path:
     tmp_dir = Path(tempfile.mkdtemp(prefix="graspbench-vhacd-"))
-    tmp_out = out.with_suffix(f".tmp{os.getpid()}.obj")
+    tmp_out = out.with_suffix(f".tmp{os.getpid()}-{threading.get_ident()}.obj")
     try:
         if mesh.is_convex:
             mesh.export(tmp_out, file_type="obj")

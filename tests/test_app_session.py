@@ -60,9 +60,14 @@ def pool():
     p.shutdown()
 
 
-def _session(data, pool, tmp_path: Path | None = None, charts: bool = False) -> ClientSession:
+def _session(
+    data, pool, tmp_path: Path | None = None, charts: bool = False, first_view: bool = False
+) -> ClientSession:
+    """A session on the first image's first instance (``first_view``: where a page opens)."""
     client = ServerAsClient()
-    opts = SessionOptions(export_dir=str(tmp_path or "exports"), charts=charts)
+    opts = SessionOptions(
+        export_dir=str(tmp_path or "exports"), charts=charts, first_view=first_view
+    )
     return ClientSession(client, data, pool, options=opts)
 
 
@@ -73,6 +78,9 @@ def _wait_played(session: ClientSession, timeout_s: float = 20.0) -> None:
     while time.perf_counter() < end and session.player.playing:
         time.sleep(0.02)
     assert not session.player.playing
+    # the label follows the job's done callback (on the pool's thread)
+    while time.perf_counter() < end and "running" in session.trial_panel.outcome.content:
+        time.sleep(0.02)
 
 
 def _direct(session: ClientSession):
@@ -287,7 +295,8 @@ def test_evaluate_all_runs_the_protocol_plan(data, pool) -> None:
     try:
         s.select(image=data.images[5])
         s.evaluate_all(wait=True)
-        rows = s.live.frame()
+        rows = s.live.frame()  # the opening selection's background evaluation may be there too
+        rows = rows[rows["obj_id"] == s.resolved.instance.obj_id]
         n = len(s.resolved.grasps)
         lib = rows[rows["stage"] == "library"]
         assert sorted(lib["grasp_id"]) == list(range(n))
@@ -306,7 +315,7 @@ def test_evaluate_all_runs_the_protocol_plan(data, pool) -> None:
         plots = s.open_charts()
         bars = [t for t in plots.outcomes.figure.data if t.type == "bar"]
         total = sum(int(np.sum(t.text)) for t in bars)
-        assert total == len(rows)
+        assert total == len(rows)  # the selected object's rows
     finally:
         s.close()
         s.client.server.stop()
@@ -336,6 +345,7 @@ def test_runner_and_inspector_give_the_same_outcomes(tmp_path, pool, ycbv_dir, g
         assert r.instance.obj_id == 2 and r.selection.condition == "gt->gt"
         s.evaluate_all(wait=True)
         live = s.live.frame()
+        live = live[live["obj_id"] == 2]  # not the opening selection's background evaluation
         shown = s._s_est(s.resolved)  # the S_est the page shows for the selection
     finally:
         s.close()
@@ -511,18 +521,21 @@ def test_evaluations_are_shared_by_every_tab_and_kept_across_restarts(
     a, b = _session(d, pool), _session(d, pool)
     try:
         r = a.select(**sel)
-        assert b.outcomes_for(b.select(**sel)).gt == {}  # nothing evaluated yet
-        a.evaluate_all(wait=True)
+        assert a.outcomes_for(r).gt == {}  # nothing evaluated yet
+        ev = a.evaluate_all(wait=True)  # follows the selection's background evaluation
+        assert ev is not None and not ev.error
         mine = a.outcomes_for(r)
         assert mine.library and set(mine.library) == set(range(8))
-        theirs = b.outcomes_for(b.resolved)  # the other tab, without evaluating
+        theirs = b.outcomes_for(b.select(**sel))  # the other tab: known, nothing to evaluate
+        assert b._following is None
         assert (theirs.library, theirs.gt, theirs.est) == (mine.library, mine.gt, mine.est)
     finally:
         for s in (a, b):
             s.close()
             s.client.server.stop()
     cached = ResultsStore.open(d.results_cache_path(), read_only=True).read(categorical=False)
-    assert set(cached["stage"]) >= {"library"} and len(cached) == len(a.live.frame())
+    tasks = set(ev.rows["task_id"].astype(str))
+    assert len(cached[cached["task_id"].astype(str).isin(tasks)]) == len(ev.rows)
     d2 = new_data()  # a server restart
     assert d2.results_cache_path() == d.results_cache_path()
     c = _session(d2, pool)
@@ -709,6 +722,91 @@ def test_replay_defaults_to_quarter_speed_steps_phases_and_pauses_on_contact(dat
             time.sleep(0.02)
         assert not s.player.playing
         assert s.player.index == first_touch
+    finally:
+        s.close()
+        s.client.server.stop()
+
+
+def _shows_the_effect(s: ClientSession) -> None:
+    """Every grasp the page's filter lists holds at the GT pose and fails at the estimate."""
+    ids = s.select_panel.grasp_ids
+    o = s.outcomes_for(s.resolved)
+    assert s.selection.grasp_filter == "gt success -> est fail"
+    assert len(ids) >= 1
+    assert all(o.gt[int(i)] == "success" and o.est[int(i)] != "success" for i in ids)
+    assert s.selection.grasp in set(ids.tolist())
+
+
+def test_pages_open_on_grasps_that_hold_at_gt_and_fail_at_the_estimate(
+    tmp_path, monkeypatch, pool, ycbv_dir, grippers_dir
+) -> None:
+    """Issue 14 item 2 on the real slice with GDRNPP and nothing known yet: the scout evaluates
+    likely selections in the background; an untouched page moves to what it finds, a page whose
+    user chose something stays; a new page opens there; the evaluations stay in the cache."""
+    from app.first_view import first_view_scout, interesting_selection
+
+    monkeypatch.setenv("GRASPBENCH_CACHE", str(tmp_path / "empty-cache"))
+    d = InspectorData(ycbv_dir, results=[GDRNPP], grippers_dir=grippers_dir, n_candidates=12)
+    assert d.known_rows() is None
+    a = _session(d, pool, first_view=True)
+    b = _session(d, pool, first_view=True)
+    try:
+        assert "Looking for grasps" in a.info.first_view.content
+        b.select(inst=1)
+        chosen = b.selection
+        scout = first_view_scout(d, pool)
+        scout.start().join(300)
+        found = scout.found
+        assert found is not None, f"nothing found in {scout.tried} evaluations"
+        assert interesting_selection(d, d.known_rows()) == found  # from the shared cache
+        sel = found.selection
+        want = (sel.image, sel.inst, sel.gripper, sel.estimator, sel.condition)
+        got = a.selection
+        assert (got.image, got.inst, got.gripper, got.estimator, got.condition) == want
+        _shows_the_effect(a)
+        assert "First view" in a.info.first_view.content
+        assert f"{found.n_est_fail} of {found.n_gt_success}" in a.info.first_view.content
+        assert b.selection == chosen
+        c = _session(d, pool, first_view=True)
+        try:
+            assert (c.selection.image, c.selection.inst, c.selection.gripper) == want[:3]
+            _shows_the_effect(c)
+        finally:
+            c.close()
+            c.client.server.stop()
+    finally:
+        for s in (a, b):
+            s.close()
+            s.client.server.stop()
+
+
+def test_outcomes_fill_in_the_background_and_an_empty_filter_says_why(data, pool) -> None:
+    """Issue 14 item 2: the selection's unknown outcomes are computed without a click (progress
+    in the Evaluate folder); an empty filter says why and what to do."""
+    s = _session(data, pool)
+    try:
+        image = data.images[3]
+        s.select(image=image, inst=0, gripper="robotiq_3f", grasp_filter="gt success -> est fail")
+        ev = s._following
+        known_before = s._instance_rows(s.resolved) is not None
+        if not known_before:
+            assert ev is not None  # started by the selection, no click
+            if ev.running and not len(s.select_panel.grasp_ids):
+                assert "computed in the background" in s.select_panel.grasp_info.content
+            assert ev.finished.wait(120)
+            assert s.eval_panel.status.content.startswith("done:")
+        o = s.outcomes_for(s.resolved)
+        assert len(o.library) == len(s.resolved.grasps)  # every candidate has its library row
+        ids = s.select_panel.grasp_ids
+        if len(ids):
+            _shows_the_effect(s)
+        else:
+            text = s.select_panel.grasp_info.content
+            assert "no grasp passes the filter" in text
+            assert any(k in text for k in ("S_gen 0", "G_gt is empty", "also hold at the estimate"))
+        s.select(estimator=WHAT_IF, condition="gt->gt")
+        assert "what-if pose is not evaluated" in s.select_panel.grasp_info.content
+        assert s._following is None  # a what-if pose starts no evaluation
     finally:
         s.close()
         s.client.server.stop()

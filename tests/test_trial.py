@@ -492,3 +492,29 @@ def test_refit_drops_degenerate_hulls_and_keeps_every_vertex():
     np.testing.assert_allclose(hulls[0].bounds, [[0, 0, 0], [0.01, 0.01, 0.01]], atol=1e-12)
     with pytest.raises(ValueError, match="every V-HACD hull is degenerate"):
         refit_hulls([flat], cube)
+
+
+def test_concurrent_decompositions_of_one_mesh_in_threads_agree(tmp_path, monkeypatch):
+    """The inspector's thread workers decompose a mesh nobody has cached yet at the same time
+    (a background evaluation and a Run trial click): each gets the one cached file (they used
+    to share a temporary file, and one failed with "produced no hulls")."""
+    import threading
+
+    monkeypatch.setenv("GRASPBENCH_CACHE", str(tmp_path / "fresh"))
+    mesh = trimesh.creation.annulus(r_min=0.02, r_max=0.04, height=0.03)  # not convex
+    out: list[object] = []
+
+    def work() -> None:
+        try:
+            out.append(convex_decomposition(mesh, name="annulus"))
+        except Exception as exc:  # collected for the assertion
+            out.append(exc)
+
+    threads = [threading.Thread(target=work) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(out) == 8 and all(not isinstance(o, Exception) for o in out), out
+    assert len({str(o) for o in out}) == 1
+    assert "\nv " in "\n" + out[0].read_text()

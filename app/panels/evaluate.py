@@ -1,4 +1,4 @@
-"""Evaluate all candidates of the selection: the protocol's three stages, with progress."""
+"""The selection's outcomes: computed in the background (or on request), with progress."""
 
 from __future__ import annotations
 
@@ -18,11 +18,13 @@ class EvaluatePanel:
     (:mod:`graspbench_core.protocol`), a progress bar and a status line."""
 
     def __init__(self, gui: viser.GuiApi, *, on_evaluate: Callable[[], None]) -> None:
-        with gui.add_folder("Evaluate", expand_by_default=False):
+        with gui.add_folder("Evaluate"):
             gui.add_markdown(
-                "Run every candidate at the canonical pose, the library at the GT pose and its "
-                "GT successes at the estimate, as the batch runner does (fills the outcome "
-                "colours, the transition filters and the charts, for every tab)."
+                "Outcomes of the selection's candidates, as the batch runner computes them "
+                "(every candidate at the canonical pose, the library at the GT pose, its GT "
+                "successes at the estimate). Unknown ones are computed in the background when "
+                "the selection changes; they colour the candidates, fill the filters and the "
+                "charts, for every tab, and are kept across reloads."
             )
             self.button: viser.GuiButtonHandle = gui.add_button("Evaluate all candidates")
             self.progress: GuiProgressBarHandle = gui.add_progress_bar(0.0)

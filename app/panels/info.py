@@ -45,6 +45,7 @@ class InfoPanel:
     def __init__(self, gui: viser.GuiApi, *, summary: str) -> None:
         with gui.add_folder("Info"):
             self.summary = gui.add_markdown(summary)
+            self.first_view = gui.add_markdown("")
             self.gripper = gui.add_markdown("")
             self.data_problems = gui.add_markdown("")
             self.selection_problems = gui.add_markdown("")
@@ -71,6 +72,10 @@ class InfoPanel:
         self.gripper.content = (
             f"Gripper **{html.escape(display_name)}**: {label}  \n_{html.escape(source)}_"
         )
+
+    def show_first_view(self, text: str) -> None:
+        """Where the page opened and why (or that the scout is still looking)."""
+        self.first_view.content = text
 
     def show_status(self, text: str) -> None:
         self.status.content = text
