@@ -44,8 +44,9 @@ def _add_host_port(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--export-dir",
         type=Path,
-        default=Path("graspbench_exports"),
-        help="folder for exported replays (default ./graspbench_exports)",
+        default=None,
+        help="folder for exported replays (default: <per-user cache>/exports; each export is "
+        "also sent to the browser as a zip)",
     )
 
 
@@ -102,7 +103,7 @@ def _serve(data_kwargs: dict, args: argparse.Namespace, *, title: str) -> int:
         workers=args.workers,
         worker_kind=args.worker_kind,
         interactive_workers=args.interactive_workers,
-        options=SessionOptions(export_dir=str(args.export_dir)),
+        options=SessionOptions(export_dir="" if args.export_dir is None else str(args.export_dir)),
     )
     server.prewarm()
     print(f"graspbench {title}: {data.summary().replace('**', '')}")

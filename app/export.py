@@ -1,20 +1,33 @@
-"""Export a replay as a ``.viser`` recording plus a static page that plays it.
+"""Export a replay as a self-contained player page, a ``.viser`` recording and a zip of both.
 
 The scene is rebuilt with the same :class:`~app.scene.SceneView` code on a private, local viser
 server with no clients, whose scene serializer records the frames with their timing
-(``insert_sleep``). The folder gets ``recording.viser``, viser's static client ``index.html``
-(copied from the installed viser package: the offline equivalent of ``viser-build-client``) and
-``open.html`` from the repository's ``static/`` folder, which opens the client on the recording.
+(``insert_sleep``). The folder gets
+
+- ``replay.html``: viser's static client with the recording embedded (opens from disk, by a
+  double click, or from any static host; no server, no network);
+- ``recording.viser``, viser's static client ``index.html`` (copied from the installed viser
+  package: the offline equivalent of ``viser-build-client``) and ``open.html`` from the
+  repository's ``static/`` folder, which opens the client on the recording (needs HTTP);
+- ``replay.json`` (what was exported) and ``README.txt`` (how to open it);
+
+and ``<folder>.zip`` holds all of them (what a remote user downloads).
+
+Exports go under :func:`default_export_root` (the per-user cache) unless the server was given
+``--export-dir``: never into the server's working directory.
 """
 
 from __future__ import annotations
 
+import base64
 import json
 import logging
 import shutil
 import time
+import zipfile
 from importlib import resources
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import viser
@@ -26,13 +39,68 @@ from .gripper_view import GripperDisplay
 from .scene import SceneView, outcome_rgb
 from .state import Resolved
 
-__all__ = ["STATIC_PACKAGE", "export_replay", "static_file", "viser_client_build"]
+__all__ = [
+    "STATIC_PACKAGE",
+    "default_export_root",
+    "embedded_player_html",
+    "export_replay",
+    "static_file",
+    "viser_client_build",
+    "zip_export",
+]
 
 log = logging.getLogger(__name__)
 
 STATIC_PACKAGE = "graspbench_static"
 """The repository's ``static/`` folder, installed as this package (files copied into every
 export), read with :mod:`importlib.resources` so an installed wheel exports too."""
+
+
+README_TEXT = """graspbench replay: {title}
+
+Open replay.html in a browser (double click: it holds the recording and the player; no server
+or network needed). Or serve this folder with any static host, e.g.
+    python -m http.server -d .
+and open http://localhost:8000/open.html (the player on recording.viser).
+replay.json says what was exported (instance, gripper, estimator, grasp, outcome).
+"""
+
+
+def default_export_root() -> Path:
+    """Where exports go without ``--export-dir``: ``<per-user cache>/exports``."""
+    from graspbench_core.cache import cache_dir
+
+    return cache_dir("exports")
+
+
+def zip_export(folder: Path) -> Path:
+    """``<folder>.zip`` with every file of ``folder`` under ``<folder name>/`` (written
+    atomically); returns its path."""
+    from graspbench_core.atomic import atomic_write
+
+    out = folder.with_suffix(".zip")
+
+    def write(fh: BinaryIO) -> None:
+        with zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED) as z:
+            for p in sorted(folder.iterdir()):
+                if p.is_file():
+                    z.write(p, f"{folder.name}/{p.name}")
+
+    return atomic_write(out, write, fsync=False)
+
+
+def embedded_player_html(recording: bytes) -> str:
+    """viser's static client with ``recording`` embedded (``window.__VISER_EMBED_DATA__``, the
+    client's own embedding, as ``StateSerializer.as_html`` writes it): one file that plays the
+    replay from disk."""
+    client = (viser_client_build() / "index.html").read_text(encoding="utf-8")
+    data = base64.b64encode(recording).decode("ascii")
+    inject = (
+        f'<script>window.__VISER_EMBED_DATA__="{data}";'
+        "window.__VISER_EMBED_CONFIG__={darkMode:false};</script>"
+    )
+    head_end = client.index("</head>")
+    return client[:head_end] + inject + client[head_end:]
 
 
 def static_file(name: str) -> bytes:
@@ -60,8 +128,9 @@ def export_replay(
     display: GripperDisplay,
     outcome: str,
 ) -> Path:
-    """Write ``<out_root>/<name>/`` with ``recording.viser``, ``index.html``, ``open.html`` and
-    ``replay.json`` (what was exported); returns the folder."""
+    """Write ``<out_root>/<name>/`` (``replay.html``, ``recording.viser``, ``index.html``,
+    ``open.html``, ``replay.json``, ``README.txt``) and ``<out_root>/<name>.zip``; returns the
+    folder."""
     r = resolved
     if r.instance is None or r.poses is None or not frames:
         raise ValueError("nothing to export: no instance, pose or replay frames")
@@ -78,7 +147,9 @@ def export_replay(
         from .scene import look_from
 
         diameter = data.dataset.info(inst.obj_id).diameter_m if data.dataset else 0.15
-        cam_pos, target = look_from(r.poses.T_w2o_gt, max(0.35, 3.5 * diameter))
+        cam_pos, target = look_from(
+            r.poses.T_w2o_gt, max(0.35, 3.5 * diameter), np.asarray(inst.T_w2c)[:3, 3]
+        )
         try:  # the page opens looking at the object (if this viser records it)
             server.initial_camera.position = cam_pos
             server.initial_camera.look_at = target
@@ -93,6 +164,12 @@ def export_replay(
         except (FileNotFoundError, ValueError):
             est = gt
         view.set_objects(gt, est, r.poses.T_w2o_gt, r.poses.T_w2o_est)
+        if r.errors is not None:
+            view.set_error_marker(
+                r.poses.T_w2o_gt,
+                r.poses.T_w2o_est,
+                f"error: {r.errors.te_mm:.1f} mm, {r.errors.re_deg:.1f} deg",
+            )
         first = frames[0]
         view.set_gripper(display, first.T_w2g, r.poses.T_w2g_gt, display.link_poses(first.joint_q))
         server.scene.add_label(
@@ -116,7 +193,9 @@ def export_replay(
             with server.atomic():
                 view.apply_frame(f.T_w2g, display.link_poses(f.joint_q), f.T_w2o)
         ser.insert_sleep(1.0)
-        (out / "recording.viser").write_bytes(ser.serialize())
+        recording = ser.serialize()  # once: viser's serializer refuses a second call
+        (out / "recording.viser").write_bytes(recording)
+        (out / "replay.html").write_text(embedded_player_html(recording), encoding="utf-8")
     finally:
         server.stop()
     shutil.copy2(viser_client_build() / "index.html", out / "index.html")
@@ -138,5 +217,8 @@ def export_replay(
         "dataset": str(data.dataset_root),
     }
     (out / "replay.json").write_text(json.dumps(meta, indent=2))
+    title = f"{s.gripper}, grasp {s.grasp}, {outcome} ({s.estimator}, {s.condition})"
+    (out / "README.txt").write_text(README_TEXT.format(title=title))
+    zip_export(out)
     log.info("exported replay to %s", out)
     return out

@@ -632,10 +632,20 @@ class SceneView:
         return sorted(self._nodes)
 
 
-def look_from(T_w2o: NDArray[np.float64], distance_m: float) -> tuple[NDArray, NDArray]:
-    """Camera position ``distance_m`` from the object, from above and in front."""
+def look_from(
+    T_w2o: NDArray[np.float64],
+    distance_m: float,
+    toward_w: NDArray[np.float64] | None = None,
+) -> tuple[NDArray, NDArray]:
+    """Camera position ``distance_m`` from the object, looking at it: from the direction of
+    ``toward_w`` (the image's camera, which saw the object: the other objects rarely hide it
+    from there), else from above and in front."""
     target = np.asarray(T_w2o, dtype=np.float64)[:3, 3]
     offset = np.array([0.7, -0.7, 0.6])
+    if toward_w is not None:
+        d = np.asarray(toward_w, dtype=np.float64) - target
+        if np.linalg.norm(d) > 1e-6:
+            offset = d
     offset = offset / np.linalg.norm(offset) * distance_m
     return target + offset, target
 

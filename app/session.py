@@ -54,8 +54,9 @@ log = logging.getLogger(__name__)
 class SessionOptions:
     """Options every session of a server shares."""
 
-    export_dir: str = "exports"
-    """Folder exports are written to."""
+    export_dir: str = ""
+    """Folder exports are written to ('': ``<per-user cache>/exports``, never the working
+    directory)."""
     charts: bool = True
     """Add the plotly side panel (ships ~3.5 MB of JavaScript to each client)."""
     auto_evaluate: bool = True
@@ -597,7 +598,12 @@ class ClientSession:
         cam = getattr(self.client, "camera", None)
         if cam is None:
             return
-        pos, target = look_from(T_w2o, max(0.35, 3.5 * diameter_m))
+        inst = self.resolved.instance
+        pos, target = look_from(
+            T_w2o,
+            max(0.35, 3.5 * diameter_m),
+            None if inst is None else np.asarray(inst.T_w2c)[:3, 3],
+        )
         try:
             cam.position = pos
             cam.look_at = target
@@ -939,25 +945,25 @@ class ClientSession:
         return self.data.worst.get(src.name, on_ready=self._update_plots)
 
     def export(self) -> str:
-        """Write the current replay as a .viser recording and a page that plays it."""
-        from .export import export_replay
+        """Write the current replay (self-contained ``replay.html``, recording, player) under
+        the export folder and send its zip to the browser as a download; returns the folder."""
+        from .export import default_export_root, export_replay
 
         rec = self.trial
         if rec is None or not rec.job.done.is_set() or not rec.job.frames:
             raise ValueError("run a trial first: there is no replay to export")
         display = self._gripper(rec.resolved.selection.gripper)
         out = export_replay(
-            self.options.export_dir,
+            self.options.export_dir or default_export_root(),
             data=self.data,
             resolved=rec.resolved,
             frames=rec.job.snapshot(),
             display=display,
             outcome=rec.job.outcome.outcome if rec.job.outcome else "",
         )
+        archive = out.with_suffix(".zip")
         try:
-            self.client.send_file_download(
-                "recording.viser", (out / "recording.viser").read_bytes()
-            )
+            self.client.send_file_download(archive.name, archive.read_bytes())
         except Exception:
             log.debug("file download failed", exc_info=True)
         return str(out)

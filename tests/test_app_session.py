@@ -65,9 +65,7 @@ def _session(
 ) -> ClientSession:
     """A session on the first image's first instance (``first_view``: where a page opens)."""
     client = ServerAsClient()
-    opts = SessionOptions(
-        export_dir=str(tmp_path or "exports"), charts=charts, first_view=first_view
-    )
+    opts = SessionOptions(export_dir=str(tmp_path or ""), charts=charts, first_view=first_view)
     return ClientSession(client, data, pool, options=opts)
 
 
@@ -282,7 +280,16 @@ def test_export_writes_recording_and_page(data, pool, tmp_path: Path) -> None:
         assert meta["outcome"] == s.trial.job.outcome.outcome
         assert meta["n_frames"] == len(s.trial.job.frames)
         assert meta["viser_version"] == viser.__version__
-        assert s.client.downloads == [("recording.viser", rec.stat().st_size)]
+        # the self-contained page holds the recording (opens from disk: no fetch)
+        page = (out / "replay.html").read_text()
+        assert "window.__VISER_EMBED_DATA__=" in page and len(page) > rec.stat().st_size
+        archive = out.with_suffix(".zip")
+        assert s.client.downloads == [(archive.name, archive.stat().st_size)]
+        import zipfile
+
+        names = set(zipfile.ZipFile(archive).namelist())
+        expected = {"replay.html", "recording.viser", "index.html", "open.html", "replay.json"}
+        assert {f"{out.name}/{n}" for n in expected} <= names
     finally:
         s.close()
         s.client.server.stop()

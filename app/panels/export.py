@@ -27,9 +27,11 @@ class ExportPanel:
         self.status.content = "_exporting…_"
         try:
             out = self._on_export()
+            name = html.escape(out.rstrip("/").rsplit("/", 1)[-1])
             self.status.content = (
-                f"written to `{html.escape(out)}`: serve it with "
-                f"`python -m http.server -d {html.escape(out)}` and open `/open.html`"
+                f"<span data-export='{name}'>downloaded as **{name}.zip**: open `replay.html` "
+                f"from it (works from disk or any static host). Also kept on the server in "
+                f"`{html.escape(out)}`.</span>"
             )
         except (ValueError, OSError) as exc:
             self.status.content = f"export failed: {html.escape(str(exc))}"
