@@ -41,7 +41,7 @@ from .panels import (
 )
 from .replay import ReplayPlayer, phase_starts
 from .scene import SceneView, frame_grasp, look_from, outcome_rgb
-from .state import GraspOutcomes, Resolved, Selection, filter_grasps, resolve
+from .state import GraspOutcomes, Resolved, Selection, filter_grasps, resolve, store_condition
 from .trial_pool import TrialPool
 from .trial_story import story_markdown, trial_story
 
@@ -361,7 +361,7 @@ class ClientSession:
                 & (df["im_id"] == inst.im_id)
                 & (df["inst"] == inst.inst)
                 & (df["gripper"] == s.gripper)
-                & (df["condition"] == self._store_condition(s.condition))
+                & (df["condition"] == store_condition(s.condition))
                 & (df["estimator"] == s.estimator)
                 & (df["mesh_source"] == r.plan_mesh)
                 & (df["est_mesh"] == r.est_mesh)
@@ -390,13 +390,6 @@ class ClientSession:
         ids, outs = lib["grasp_id"].astype(int), lib["outcome"].astype(str)
         out.library.update(dict(zip(ids, outs, strict=True)))
         return out
-
-    @staticmethod
-    def _store_condition(condition: str) -> str:
-        plan, _, est = condition.partition("->")
-        if plan == "gt" and est == "gt":
-            return "gt->gt"
-        return "gt->recon" if plan == "gt" else "recon->recon"
 
     def _update_panels(self, r: Resolved) -> None:
         s = r.selection

@@ -31,6 +31,7 @@ __all__ = [
     "Selection",
     "filter_grasps",
     "resolve",
+    "store_condition",
 ]
 
 log = logging.getLogger(__name__)
@@ -126,6 +127,15 @@ class Resolved:
             s.grasp,
             None if T is None else tuple(np.round(T, 9).ravel().tolist()),
         )
+
+
+def store_condition(condition: str) -> str:
+    """The store's condition (``gt->gt``, ``gt->recon``, ``recon->recon``) of a page condition
+    (``planned->estimated`` mesh sources: ``gt->nerfacto``, ``nerfacto->nerfacto``)."""
+    plan, _, est = condition.partition("->")
+    if plan == "gt" and est == "gt":
+        return "gt->gt"
+    return "gt->recon" if plan == "gt" else "recon->recon"
 
 
 def _split_condition(condition: str) -> tuple[str, str]:

@@ -72,6 +72,7 @@ __all__ = [
     "mesh_source_s_gen_figure",
     "mesh_source_s_gen_table",
     "outcome_table",
+    "s_est_error_grid_figure",
     "s_est_scatter_figure",
     "s_est_table",
     "s_est_vs_pose_error_figure",
@@ -513,6 +514,107 @@ def s_est_scatter_figure(
         yaxis_title="S_est",
         yaxis_range=[-0.05, 1.05],
         height=380,
+    )
+    return fig
+
+
+def s_est_error_grid_figure(
+    s_est: pd.DataFrame,
+    *,
+    gripper: str | None = None,
+    condition: str | None = None,
+    highlight: tuple[int, int, int, int] | None = None,
+    height: int = 640,
+) -> go.Figure:
+    """``S_est`` against each of the six BOP pose errors (3 x 2 panels), one point per
+    (instance, estimator), coloured by estimator, with Spearman's rho per panel and the
+    ``highlight = (scene_id, im_id, obj_id, inst)`` instance ringed in black: the inspector's
+    "does this error predict grasp success" view. Takes :func:`s_est_table`'s output."""
+    title = "S_est against each pose error"
+    sub = s_est[np.isfinite(s_est["s_est"].to_numpy(dtype=float))]
+    for col, value in (("condition", condition), ("gripper", gripper)):
+        if value is not None:
+            sub = sub[sub[col].astype(str) == value]
+    if sub.empty:
+        return _empty_figure(title, "no S_est values for this gripper and condition yet")
+    metrics_ = list(POSE_ERROR_LABELS)
+    rhos = []
+    for m in metrics_:
+        x = sub[m].to_numpy(dtype=float)
+        y = sub["s_est"].to_numpy(dtype=float)
+        ok = np.isfinite(x)
+        rho = float("nan")
+        if ok.sum() >= 3 and np.ptp(x[ok]) > 0 and np.ptp(y[ok]) > 0:
+            rho = float(stats.spearmanr(x[ok], y[ok]).statistic)
+        rhos.append((rho, int(ok.sum())))
+    fig = make_subplots(
+        rows=3,
+        cols=2,
+        subplot_titles=[
+            f"{POSE_ERROR_LABELS[m]}: ρ = {r:.2f} (n={n})"
+            for m, (r, n) in zip(metrics_, rhos, strict=True)
+        ],
+        shared_yaxes=True,
+        vertical_spacing=0.12,
+        horizontal_spacing=0.06,
+    )
+    palette = plotly.colors.qualitative.D3
+    estimators = sorted(sub["estimator"].astype(str).unique())
+    ids = sub[list(INSTANCE_KEYS)].to_numpy()
+    for k, m in enumerate(metrics_):
+        row, col = k // 2 + 1, k % 2 + 1
+        for j, est in enumerate(estimators):
+            mask = (sub["estimator"].astype(str) == est).to_numpy()
+            fig.add_trace(
+                go.Scatter(
+                    x=sub[m].to_numpy(dtype=float)[mask],
+                    y=sub["s_est"].to_numpy(dtype=float)[mask],
+                    mode="markers",
+                    marker={"color": palette[j % len(palette)], "size": 6, "opacity": 0.75},
+                    name=est,
+                    legendgroup=est,
+                    showlegend=k == 0,
+                    customdata=ids[mask],
+                    hovertemplate=(
+                        f"{est}: scene %{{customdata[0]}} im %{{customdata[1]}} "
+                        f"#%{{customdata[3]}} obj %{{customdata[2]}}<br>"
+                        f"{POSE_ERROR_LABELS[m]} %{{x:.2f}} → S_est %{{y:.2f}}<extra></extra>"
+                    ),
+                ),
+                row=row,
+                col=col,
+            )
+        if highlight is not None:
+            mask = (ids == np.asarray(highlight)).all(axis=1)
+            fig.add_trace(
+                go.Scatter(
+                    x=sub[m].to_numpy(dtype=float)[mask],
+                    y=sub["s_est"].to_numpy(dtype=float)[mask],
+                    mode="markers",
+                    marker={
+                        "size": 13,
+                        "color": "rgba(0,0,0,0)",
+                        "line": {"width": 2, "color": "black"},
+                    },
+                    name="selected instance",
+                    legendgroup="selected",
+                    showlegend=k == 0,
+                    hovertemplate=f"selected: {POSE_ERROR_LABELS[m]} %{{x:.2f}} → S_est "
+                    "%{y:.2f}<extra></extra>",
+                ),
+                row=row,
+                col=col,
+            )
+        fig.update_xaxes(tickformat=".2~f", row=row, col=col)
+        fig.update_yaxes(range=[-0.05, 1.05], tickformat=".2f", row=row, col=col)
+        if col == 1:
+            fig.update_yaxes(title_text="S_est", row=row, col=col)
+    fig.update_annotations(font_size=11)
+    fig.update_layout(
+        title={"text": title, "font": {"size": 13}},
+        height=height,
+        margin={"t": 60, "l": 50, "r": 10, "b": 40},
+        legend={"orientation": "h", "y": -0.08, "font": {"size": 10}},
     )
     return fig
 

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import viser
 
@@ -17,6 +18,7 @@ from app.jobs import frames_from_recording
 from app.replay import ReplayPlayer
 from app.session import ClientSession, SessionOptions
 from app.trial_pool import TrialPool
+from graspbench_core import metrics
 from graspbench_core.trial import TrialFrame, TrialSettings, run_trial
 
 GDRNPP = (
@@ -814,6 +816,55 @@ def test_outcomes_fill_in_the_background_and_an_empty_filter_says_why(data, pool
         s.select(estimator=WHAT_IF, condition="gt->gt")
         assert "what-if pose is not evaluated" in s.select_panel.grasp_info.content
         assert s._following is None  # a what-if pose starts no evaluation
+    finally:
+        s.close()
+        s.client.server.stop()
+
+
+def test_charts_answer_from_every_known_row(data, pool) -> None:
+    """Issue 14 item 6: with known rows (the shared cache, every evaluation of the server) the
+    charts show S_est against each of the six errors for every known instance of the gripper,
+    the selection ringed; the worst cases are ranked by S_est; bars have axis titles; numbers
+    carry 2 decimals."""
+    from app.panels.plots import worst_by_s_est
+
+    s = _session(data, pool, charts=True)
+    try:
+        gripper = "robotiq_2f_85"
+
+        def known() -> pd.DataFrame:
+            table = metrics.s_est_table(data.known_rows())
+            table = table[(table["gripper"] == gripper) & (table["condition"] == "gt->gt")]
+            return table[np.isfinite(table["s_est"].astype(float))]
+
+        for image in data.images:  # evaluate instances until two have an S_est (cached rows)
+            s.select(image=image, inst=0, gripper=gripper)
+            s.evaluate_all(wait=True)
+            if len(known()) >= 2:
+                break
+        plots = s.open_charts()
+        df = data.known_rows()
+        table = known()
+        assert len(table) >= 2
+        fig = plots.s_est.figure
+        titles = [a.text for a in fig.layout.annotations]
+        assert len(titles) == 6 and all("ρ = " in t for t in titles)
+        n_points = sum(len(t.x) for t in fig.data if t.name != "selected instance")
+        assert n_points == 6 * len(table)  # every known instance, in each of the six panels
+        inst = s.resolved.instance
+        ring = [t for t in fig.data if t.name == "selected instance"]
+        assert len(ring) == 6
+        mine = table[(table["scene_id"] == inst.scene_id) & (table["im_id"] == inst.im_id)]
+        if len(mine):
+            assert list(ring[0].y) == pytest.approx(list(mine["s_est"]))
+        assert "%{y:.2f}" in fig.data[0].hovertemplate
+        worst = worst_by_s_est(df, gripper=gripper, estimator=s.selection.estimator)
+        values = [float(label.split()[1]) for label, _ in worst]
+        assert values == sorted(values) and worst[0][0].startswith("S_est ")
+        assert plots.worst.options[1:] == tuple(label for label, _ in worst)
+        bars = plots.outcomes.figure.layout
+        assert bars.xaxis.title.text and bars.yaxis.title.text == "share of trials"
+        assert plots.s_gen.figure.layout.yaxis.title.text.startswith("S_gen")
     finally:
         s.close()
         s.client.server.stop()

@@ -447,3 +447,26 @@ def test_approximate_gripper_models_are_labelled_in_the_figures() -> None:
     assert "Robotiq 2F-140 (approximate model)" in list(heat.x)
     bars = gripper_outcome_figure(df).data[0]
     assert "Franka Hand" in list(bars.x) and "WSG 50 (packaged model)" in list(bars.x)
+
+
+def test_error_grid_has_one_panel_per_pose_error_with_its_rho(rows: pd.DataFrame) -> None:
+    """The inspector's S_est-against-each-error view: six panels, each with Spearman's rho of
+    the filtered instances, every instance once per panel, the selection ringed."""
+    from graspbench_core.figures import POSE_ERROR_LABELS, s_est_error_grid_figure
+
+    se = s_est_table(rows)
+    sel = se[(se["condition"] == "gt->gt") & (se["gripper"] == "wsg_50") & se["s_est"].notna()]
+    first = sel.iloc[0]
+    key = tuple(int(first[k]) for k in ("scene_id", "im_id", "obj_id", "inst"))
+    fig = s_est_error_grid_figure(se, gripper="wsg_50", condition="gt->gt", highlight=key)
+    titles = [a.text for a in fig.layout.annotations]
+    assert len(titles) == 6
+    for metric, title in zip(POSE_ERROR_LABELS, titles, strict=True):
+        rho = stats.spearmanr(sel[metric], sel["s_est"]).statistic
+        assert title == f"{POSE_ERROR_LABELS[metric]}: ρ = {rho:.2f} (n={len(sel)})"
+    points = [t for t in fig.data if t.name != "selected instance"]
+    assert sum(len(t.x) for t in points) == 6 * len(sel)
+    rings = [t for t in fig.data if t.name == "selected instance"]
+    assert len(rings) == 6 and all(list(t.y) == [first["s_est"]] for t in rings)
+    empty = s_est_error_grid_figure(se, gripper="nobody")
+    assert "no S_est values" in empty.layout.annotations[0].text

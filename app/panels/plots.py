@@ -17,9 +17,15 @@ import viser
 from graspbench_core import figures, metrics
 from graspbench_core.vocabulary import OUTCOME_COLORS, OUTCOMES
 
-from ..state import Resolved
+from ..state import Resolved, store_condition
 
-__all__ = ["PlotsPanel", "outcome_breakdown_figure", "s_est_figure", "s_gen_figure"]
+__all__ = [
+    "PlotsPanel",
+    "outcome_breakdown_figure",
+    "s_est_figure",
+    "s_gen_figure",
+    "worst_by_s_est",
+]
 
 _PICK_NONE = "(choose an instance)"
 
@@ -27,14 +33,26 @@ _PICK_NONE = "(choose an instance)"
 def _empty(title: str, why: str) -> go.Figure:
     fig = go.Figure()
     fig.update_layout(
-        title=title, height=260, xaxis_visible=False, yaxis_visible=False, margin={"t": 40}
+        title={"text": title, "font": {"size": 13}},
+        height=260,
+        xaxis_visible=False,
+        yaxis_visible=False,
+        margin={"t": 50, "l": 40, "r": 10, "b": 30},
     )
     fig.add_annotation(text=why, showarrow=False, x=0.5, y=0.5, xref="paper", yref="paper")
     return fig
 
 
+_STAGE_LABELS = {
+    "library": "library<br>(canonical pose)",
+    "gt": "gt<br>(true pose)",
+    "est": "est<br>(estimate)",
+}
+
+
 def outcome_breakdown_figure(df: pd.DataFrame, *, obj_id: int, gripper: str) -> go.Figure:
-    """Outcome shares per stage (library / gt / est) for one object and gripper."""
+    """Outcome shares per stage (library / gt / est) for one object and gripper, every known
+    trial (all instances and estimators)."""
     title = f"Outcomes: object {obj_id}, {gripper}"
     if df is None or df.empty:
         return _empty(title, "no trials yet")
@@ -44,53 +62,54 @@ def outcome_breakdown_figure(df: pd.DataFrame, *, obj_id: int, gripper: str) -> 
     table = metrics.outcome_table(sub, by=["stage"])
     order = {s: i for i, s in enumerate(("library", "gt", "est"))}
     table = table.sort_values("stage", key=lambda s: s.map(order))
+    x = [_STAGE_LABELS.get(str(st), str(st)) for st in table["stage"]]
     fig = go.Figure()
     for o in OUTCOMES:
         fig.add_bar(
-            x=table["stage"],
+            x=x,
             y=table[f"share_{o}"],
             name=o,
             marker_color=OUTCOME_COLORS[o],
             text=table[f"n_{o}"],
+            hovertemplate=f"{o}: %{{y:.2f}} of the trials (%{{text}})<extra></extra>",
         )
     fig.update_layout(
-        title=title, barmode="stack", height=300, margin={"t": 40}, yaxis_tickformat=".0%"
+        title={"text": title, "font": {"size": 13}},
+        barmode="stack",
+        height=320,
+        margin={"t": 50, "l": 55, "r": 10, "b": 60},
+        xaxis_title="stage (where the grasp was executed)",
+        yaxis_title="share of trials",
+        yaxis_tickformat=".2f",
+        yaxis_range=[0, 1],
+        legend={"font": {"size": 10}},
     )
     return fig
 
 
 def s_est_figure(
-    df: pd.DataFrame, *, metric: str, highlight: tuple[int, int, int, int] | None, gripper: str
+    df: pd.DataFrame,
+    *,
+    highlight: tuple[int, int, int, int] | None,
+    gripper: str,
+    condition: str | None = None,
 ) -> go.Figure:
-    """``S_est`` against one pose error, the current instance highlighted."""
-    title = f"S_est vs {figures.POSE_ERROR_LABELS.get(metric, metric)}"
+    """``S_est`` against each pose error, every known instance of this gripper (and condition),
+    the current instance ringed."""
+    title = "S_est against each pose error"
     if df is None or df.empty or not df["stage"].isin(["gt", "est"]).any():
-        return _empty(title, "needs gt and est trials (a store, or Evaluate)")
+        return _empty(title, "needs gt and est trials (a store, or evaluations)")
     table = metrics.s_est_table(df)
-    scatter = getattr(figures, "s_est_scatter_figure", None)
-    if scatter is not None:
-        fig = scatter(table, metric=metric, gripper=gripper, highlight=highlight)
-        fig.update_layout(height=320, margin={"t": 40})
-        return fig
-    sub = table[(table["gripper"] == gripper) & np.isfinite(table["s_est"].astype(float))]
-    if sub.empty:
-        return _empty(title, "no S_est for this gripper yet")
-    fig = go.Figure(go.Scatter(x=sub[metric], y=sub["s_est"], mode="markers", name="instances"))
-    if highlight is not None:
-        keys = list(figures.INSTANCE_KEYS)
-        cur = sub[(sub[keys].to_numpy() == np.asarray(highlight)).all(axis=1)]
-        fig.add_scatter(
-            x=cur[metric], y=cur["s_est"], mode="markers", marker_size=14, name="current"
-        )
-    fig.update_layout(title=title, height=320, margin={"t": 40}, yaxis_range=[-0.05, 1.05])
-    return fig
+    return figures.s_est_error_grid_figure(
+        table, gripper=gripper, condition=condition, highlight=highlight
+    )
 
 
 def s_gen_figure(df: pd.DataFrame, *, obj_id: int) -> go.Figure:
     """``S_gen`` of each gripper on this object (library rows)."""
     title = f"S_gen per gripper, object {obj_id}"
     if df is None or df.empty or not (df["stage"] == "library").any():
-        return _empty(title, "needs library trials (a store, or Evaluate)")
+        return _empty(title, "needs library trials (a store, or evaluations)")
     table = metrics.s_gen_table(df)
     table = table[table["obj_id"] == obj_id]
     if table.empty:
@@ -99,9 +118,49 @@ def s_gen_figure(df: pd.DataFrame, *, obj_id: int) -> go.Figure:
     fig = go.Figure()
     for src, part in table.groupby("mesh_source"):
         x = [labels.get(str(g), str(g)) for g in part["gripper"]]
-        fig.add_bar(x=x, y=part["s_gen"], name=str(src))
-    fig.update_layout(title=title, height=300, margin={"t": 40}, yaxis_range=[0, 1])
+        fig.add_bar(
+            x=x,
+            y=part["s_gen"],
+            name=f"planned on {src}",
+            text=[f"{v:.2f}" for v in part["s_gen"]],
+            textposition="outside",
+            hovertemplate="%{x}: S_gen %{y:.2f}<extra></extra>",
+        )
+    fig.update_layout(
+        title={"text": title, "font": {"size": 13}},
+        height=320,
+        margin={"t": 50, "l": 55, "r": 10, "b": 90},
+        yaxis_range=[0, 1.1],
+        yaxis_tickformat=".2f",
+        xaxis_title="gripper",
+        yaxis_title="S_gen (share of candidates that hold)",
+        legend={"font": {"size": 10}},
+    )
     return fig
+
+
+def worst_by_s_est(
+    df: pd.DataFrame | None, *, gripper: str | None = None, estimator: str | None = None
+) -> list[tuple[str, tuple[int, int, int]]]:
+    """The known instances with the lowest ``S_est`` (of ``gripper`` / ``estimator`` when they
+    have any), worst first, as ``(label, (scene_id, im_id, inst))``."""
+    if df is None or not len(df) or not df["stage"].isin(["est"]).any():
+        return []
+    table = metrics.s_est_table(df)
+    table = table[np.isfinite(table["s_est"].astype(float))]
+    for col, value in (("gripper", gripper), ("estimator", estimator)):
+        if value is not None and (table[col].astype(str) == value).any():
+            table = table[table[col].astype(str) == value]
+    table = table.sort_values(["s_est", "te_mm"], ascending=[True, False]).head(30)
+    return [
+        (
+            f"S_est {t.s_est:.2f} · te {t.te_mm:.2f} mm · scene {int(t.scene_id)} im "
+            f"{int(t.im_id)} #{int(t.inst)} obj {int(t.obj_id)} ({t.gripper}, {t.estimator}, "
+            f"{t.condition})",
+            (int(t.scene_id), int(t.im_id), int(t.inst)),
+        )
+        for t in table.itertuples()
+    ]
 
 
 class PlotsPanel:
@@ -118,22 +177,20 @@ class PlotsPanel:
         self._sig: dict[str, object] = {}
         self.panel = gui.add_panel()
         with self.panel.add_tab("Charts"):
-            self.metric = gui.add_dropdown(
-                "Pose error", tuple(figures.POSE_ERROR_LABELS), initial_value="te_mm"
+            self.source = gui.add_markdown("")
+            self.worst = gui.add_dropdown(
+                "Worst cases", (_PICK_NONE,), hint="the known instances with the lowest S_est"
             )
-            self.worst = gui.add_dropdown("Worst cases", (_PICK_NONE,))
-            self.s_est = gui.add_plotly(_empty("S_est", "loading"), aspect=1.3)
-            self.outcomes = gui.add_plotly(_empty("Outcomes", "loading"), aspect=1.4)
-            self.s_gen = gui.add_plotly(_empty("S_gen", "loading"), aspect=1.4)
-        try:  # placement is cosmetic: charts on the left, collapsed until opened
+            self.s_est = gui.add_plotly(_empty("S_est", "loading"), aspect=0.75)
+            self.outcomes = gui.add_plotly(_empty("Outcomes", "loading"), aspect=1.3)
+            self.s_gen = gui.add_plotly(_empty("S_gen", "loading"), aspect=1.3)
+        try:  # placement is cosmetic: charts on the left, open (the user asked for them)
             self.panel.dock_left()
-            self.panel.set_width(380)
-            self.panel.minimize()
+            self.panel.set_width(460)
         except Exception:
             pass
         self.worst.on_update(self._picked)
         self._last: tuple[Any, ...] | None = None
-        self.metric.on_update(lambda e: self._redraw() if e.client is not None else None)
 
     def _picked(self, event: viser.GuiEvent) -> None:
         if event.client is None:
@@ -157,9 +214,17 @@ class PlotsPanel:
         from_store: bool,
         worst: Sequence[tuple[str, tuple[int, int, int]]] | None,
     ) -> None:
-        if from_store and df is not None:
-            worst = _store_worst(df) or worst
-        self.set_worst(worst)
+        """Draw ``df`` (every known row: the store's, or the shared cache's) for ``r``; the
+        worst cases by S_est from ``df`` (``worst``, by te, while no S_est is known)."""
+        s = r.selection
+        ranked = worst_by_s_est(df, gripper=s.gripper, estimator=s.estimator)
+        self.set_worst(ranked or worst)
+        n = 0 if df is None else len(df)
+        where = "the store" if from_store else "every evaluation on this server (shared cache)"
+        self.source.content = (
+            f"_{n} trials from {where}; worst cases ranked by "
+            f"{'S_est' if ranked else 'te (no S_est known yet)'}_"
+        )
         self._last = (df, r)
         self._redraw()
 
@@ -172,10 +237,12 @@ class PlotsPanel:
         inst, s = r.instance, r.selection
         n = 0 if df is None else len(df)
         hl = (inst.scene_id, inst.im_id, inst.obj_id, inst.inst)
-        metric = str(self.metric.value)
-        sig = (n, hl, s.gripper, metric)
+        condition = store_condition(s.condition)
+        sig = (n, hl, s.gripper, condition)
         if self._sig.get("s_est") != sig:
-            self.s_est.figure = s_est_figure(df, metric=metric, highlight=hl, gripper=s.gripper)
+            self.s_est.figure = s_est_figure(
+                df, highlight=hl, gripper=s.gripper, condition=condition
+            )
             self._sig["s_est"] = sig
         sig2 = (n, inst.obj_id, s.gripper)
         if self._sig.get("outcomes") != sig2:
@@ -187,16 +254,3 @@ class PlotsPanel:
         if self._sig.get("s_gen") != sig3:
             self.s_gen.figure = s_gen_figure(df, obj_id=inst.obj_id)
             self._sig["s_gen"] = sig3
-
-
-def _store_worst(df: pd.DataFrame) -> list[tuple[str, tuple[int, int, int]]]:
-    table = metrics.s_est_table(df)
-    table = table[np.isfinite(table["s_est"].astype(float))].sort_values("s_est").head(30)
-    return [
-        (
-            f"scene {int(t.scene_id)} im {int(t.im_id)} #{int(t.inst)} obj {int(t.obj_id)}: "
-            f"S_est {t.s_est:.2f} ({t.gripper}, {t.estimator}, {t.condition})",
-            (int(t.scene_id), int(t.im_id), int(t.inst)),
-        )
-        for t in table.itertuples()
-    ]
