@@ -7,7 +7,11 @@ the others go on. A worker process that dies (segfault, OOM kill, ``os._exit``) 
 its tasks are retried once (``max_retries``); a task whose worker dies again is reported failed.
 
 Workers are long-lived: module-level caches in the worker (PyBullet worlds per object and
-gripper) survive from one task to the next.
+gripper) survive from one task to the next. They never outlive the process that started them:
+a process worker exits within ``tol.parent_watch_interval_s`` of its parent's death
+(:func:`watch_parent`); a local Ray instance's processes share the fate of the driver that
+started them (Ray's own mechanism), and on a cluster Ray ends a job's workers when its driver
+is gone.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ import multiprocessing
 import os
 import shutil
 import tempfile
+import threading
+import time
 import traceback
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
@@ -26,6 +32,9 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Generic, Literal, TypeVar
+
+from .resources import worker_count
+from .tolerances import tol
 
 __all__ = [
     "EXECUTORS",
@@ -74,6 +83,26 @@ def _serial(fn: Callable[[T], R], items: list[T]) -> Iterator[TaskOutcome[T, R]]
         yield TaskOutcome(item, result, error)
 
 
+def watch_parent(parent_pid: int, *, interval_s: float | None = None) -> None:
+    """In a worker process: exit as soon as ``parent_pid`` is no longer this process's parent.
+
+    A daemon thread polls ``os.getppid()`` every ``tol.parent_watch_interval_s``: when the
+    process that started the worker dies (even by SIGKILL, which runs no clean-up) the worker is
+    re-parented and leaves with ``os._exit`` instead of living on as an orphan. (Linux's
+    ``PR_SET_PDEATHSIG`` is not used: it fires when the parent *thread* that started the worker
+    ends, and pool workers may be started from short-lived threads.) Once the workers are gone,
+    multiprocessing's resource tracker sees its pipe close and exits too.
+    """
+    interval = tol.parent_watch_interval_s if interval_s is None else interval_s
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(interval)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="graspbench-parent-watch", daemon=True).start()
+
+
 class _ProcessPool:
     """A spawn-context process pool that can be rebuilt after a worker dies.
 
@@ -81,14 +110,24 @@ class _ProcessPool:
     workers' caches (PyBullet worlds) are paid once per run, not once per stage.
     """
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, *, warm_up: Callable[[], Any] | None = None) -> None:
         self.workers = workers
         self._ctx = multiprocessing.get_context("spawn")  # no forked PyBullet / thread state
         self._pool: cf.ProcessPoolExecutor | None = None
+        self._warm_up = warm_up
 
     def get(self) -> cf.ProcessPoolExecutor:
+        """The pool, started on first use (its workers get ``warm_up`` first)."""
         if self._pool is None:
-            self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=self._ctx)
+            self._pool = cf.ProcessPoolExecutor(
+                max_workers=self.workers,
+                mp_context=self._ctx,
+                initializer=watch_parent,
+                initargs=(os.getpid(),),
+            )
+            if self._warm_up is not None:
+                for _ in range(self.workers):
+                    self._pool.submit(self._warm_up)
         return self._pool
 
     def discard(self, *, wait: bool) -> None:
@@ -99,26 +138,33 @@ class _ProcessPool:
 
 
 _SESSION_POOL: _ProcessPool | None = None
+_UNKNOWN_TASKS = 1 << 30
+"""Stands for "as many tasks as workers could take" when the count is not known yet."""
 
 
 @contextlib.contextmanager
 def process_session(
-    *, workers: int | None = None, warm_up: Callable[[], Any] | None = None
+    *,
+    workers: int | None = None,
+    warm_up: Callable[[], Any] | None = None,
+    tasks: int | None = None,
 ) -> Iterator[None]:
     """One process pool for every ``executor="process"`` call inside the body.
 
     ``warm_up`` (picklable, no arguments) is sent to each worker at once, so the workers start
-    and import while this process goes on (planning, reading the dataset). Nested sessions reuse
-    the outer one.
+    and import while this process goes on (planning, reading the dataset). ``tasks``: how many
+    tasks the body will run, when known: the pool has no more workers than that (nor than the
+    machine holds, :func:`graspbench_core.resources.worker_count`), and with ``tasks=0`` it is
+    started only if a call needs it after all. Nested sessions reuse the outer one.
     """
     global _SESSION_POOL
     if _SESSION_POOL is not None:
         yield
         return
-    pool = _ProcessPool(max(1, workers or os.cpu_count() or 1))
-    if warm_up is not None:
-        for _ in range(pool.workers):
-            pool.get().submit(warm_up)
+    n = worker_count(workers, n_tasks=_UNKNOWN_TASKS if tasks is None else max(tasks, 1))
+    pool = _ProcessPool(n, warm_up=warm_up)
+    if tasks != 0:
+        pool.get()  # start the workers now, while the caller plans
     _SESSION_POOL = pool
     try:
         yield
@@ -128,7 +174,7 @@ def process_session(
 
 
 def _process(
-    fn: Callable[[T], R], items: list[T], workers: int, max_retries: int
+    fn: Callable[[T], R], items: list[T], workers: int | None, max_retries: int
 ) -> Iterator[TaskOutcome[T, R]]:
     """A process pool that survives worker deaths.
 
@@ -138,7 +184,7 @@ def _process(
     that happened to run beside a crashing one is not blamed; a task that dies again while alone
     is reported failed. Inside :func:`process_session` the session's pool (and its size) is used.
     """
-    holder = _SESSION_POOL or _ProcessPool(workers)
+    holder = _SESSION_POOL or _ProcessPool(worker_count(workers, n_tasks=len(items)))
     max_inflight = 2 * holder.workers
     attempts = dict.fromkeys(range(len(items)), 0)
     queue = deque(range(len(items)))
@@ -244,7 +290,7 @@ def ray_session(
         kwargs["address"] = address
     else:
         if workers:
-            kwargs["num_cpus"] = workers
+            kwargs["num_cpus"] = worker_count(workers, n_tasks=_UNKNOWN_TASKS)
         if temp_dir is not None:
             resolved = temp_dir.resolve()
             if len(str(resolved)) > RAY_TEMP_DIR_MAX_CHARS:
@@ -292,7 +338,9 @@ def run_tasks(
     """Run ``fn`` over ``items`` and yield an :class:`TaskOutcome` per item as each finishes.
 
     ``fn`` and the items must be picklable (module-level function, plain values) for ``process``
-    and ``ray``. ``workers`` defaults to the number of CPUs. ``address`` joins a running Ray
+    and ``ray``. ``workers`` defaults to the number of CPUs; it is capped by the tasks and by
+    what the machine holds (:func:`graspbench_core.resources.worker_count`), and no worker is
+    started for no task. ``address`` joins a running Ray
     cluster; ``temp_dir`` is where a local Ray instance keeps its files (default: Ray's own).
     """
     items = list(items)
@@ -303,6 +351,5 @@ def run_tasks(
     if executor == "serial":
         return _serial(fn, items)
     if executor == "process":
-        n = max(1, workers or os.cpu_count() or 1)
-        return _process(fn, items, min(n, len(items)), max_retries)
+        return _process(fn, items, workers, max_retries)
     return _ray(fn, items, workers, address, temp_dir, max_retries)

@@ -719,12 +719,13 @@ def run_experiment(
         allow_mixed=allow_mixed,
     )
     grippers_dir = str(cfg.gripper_assets) if cfg.gripper_assets else None
-    if executor == "ray":
+    expected = _expected_tasks(store)
+    if executor == "ray" and expected != 0:
         session = ray_session(workers=workers, address=address, temp_dir=ray_temp_dir)
     elif executor == "process":
         warm = functools.partial(_warm_worker, tuple((g, grippers_dir) for g in cfg.grippers))
-        session = process_session(workers=workers, warm_up=warm)
-    else:
+        session = process_session(workers=workers, warm_up=warm, tasks=expected)
+    else:  # serial, or Ray for a complete store (started by a stage only if it has work)
         session = contextlib.nullcontext()
     summary = RunSummary()
     common = dict(
@@ -774,6 +775,15 @@ def run_experiment(
     log.info("compacted the store in %.1f s", time.perf_counter() - t_compact)
     summary.wall_s = time.perf_counter() - t_start
     return summary
+
+
+def _expected_tasks(store: ResultsStore) -> int | None:
+    """Tasks of the saved plan not done yet (None without a plan): with 0 no worker is started
+    up front (a stage that finds work after all starts them)."""
+    planned = store.planned_tasks()
+    if planned is None:
+        return None
+    return len(set(planned) - store.done_tasks())
 
 
 def _library_of(task: EvalTask) -> str:

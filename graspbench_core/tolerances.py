@@ -98,6 +98,14 @@ class Tolerances:
     """Demo scene settling: a settled scene is kept only when, simulated 1 s more undamped and
     without rolling friction, no bounding-box corner moves more than this (metres)."""
 
+    worker_memory_mb: float = 400.0
+    """Memory budget of one worker process (PyBullet, trimesh and a few cached worlds: about
+    380 MB measured); a run starts no more workers than the available memory holds (MB)."""
+
+    parent_watch_interval_s: float = 0.5
+    """A worker process checks this often whether the process that started it is still alive,
+    and exits when it is not (seconds)."""
+
 
 tol = Tolerances()
 """The tolerances in force. Tests may compare against these, never against literals."""

@@ -16,3 +16,19 @@ def square_or_fail(x: int) -> int:
 
 def pid_of_worker(x: int) -> tuple[int, int]:
     return x, os.getpid()
+
+
+def record_spawned_workers(monkeypatch) -> list[int]:
+    """Record the pid of every worker process the executors start (spawn context)."""
+    import multiprocessing.context
+
+    started: list[int] = []
+    real = multiprocessing.context.SpawnProcess._Popen
+
+    def popen(process_obj):
+        out = real(process_obj)
+        started.append(out.pid)
+        return out
+
+    monkeypatch.setattr(multiprocessing.context.SpawnProcess, "_Popen", staticmethod(popen))
+    return started

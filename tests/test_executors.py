@@ -10,7 +10,7 @@ import pytest
 
 from graspbench_core.executors import run_tasks
 
-from .executor_tasks import pid_of_worker, square_or_fail
+from .executor_tasks import pid_of_worker, record_spawned_workers, square_or_fail
 
 ITEMS = [0, 1, 2, 3, 4, 6, 7]
 
@@ -68,3 +68,101 @@ def test_ray_local_matches_serial(monkeypatch) -> None:
 def test_unknown_executor() -> None:
     with pytest.raises(ValueError, match="unknown executor 'dask'"):
         run_tasks(square_or_fail, [1], executor="dask")  # type: ignore[arg-type]
+
+
+# ----------------------------------------------------------------- resources (issue 16, item 1)
+
+
+def test_worker_count_is_capped_by_the_work_and_the_machine(monkeypatch) -> None:
+    from graspbench_core import resources
+    from graspbench_core.tolerances import tol
+
+    cpus = resources.usable_cpus()
+    assert resources.worker_count(100_000, n_tasks=10_000) <= cpus
+    assert resources.worker_count(100_000, n_tasks=1) == 1
+    assert resources.worker_count(None, n_tasks=10_000) == min(
+        cpus, resources.worker_count(10_000, n_tasks=10_000)
+    )
+    assert resources.worker_count(3, n_tasks=0) == 0
+    # memory: room for exactly two workers of the budget
+    monkeypatch.setattr(resources, "usable_cpus", lambda: 64)
+    monkeypatch.setattr(
+        resources, "available_memory_bytes", lambda: int(2.5 * tol.worker_memory_mb * 2**20)
+    )
+    assert resources.worker_count(100_000, n_tasks=100) == 2
+    monkeypatch.setattr(resources, "available_memory_bytes", lambda: 0)
+    assert resources.worker_count(8, n_tasks=100) == 1  # never below one for work to do
+
+
+def test_a_huge_worker_request_starts_at_most_one_worker_per_cpu(monkeypatch) -> None:
+    from graspbench_core import resources
+    from graspbench_core.executors import process_session
+
+    started = record_spawned_workers(monkeypatch)
+    with process_session(workers=100_000, warm_up=int):
+        out = list(run_tasks(pid_of_worker, range(6), executor="process", workers=100_000))
+    assert len(out) == 6
+    assert 1 <= len(started) <= min(6, resources.usable_cpus())
+
+
+def test_no_pool_for_zero_tasks(monkeypatch) -> None:
+    from graspbench_core.executors import process_session
+
+    started = record_spawned_workers(monkeypatch)
+    with process_session(workers=3, warm_up=int, tasks=0):
+        assert list(run_tasks(pid_of_worker, [], executor="process", workers=3)) == []
+    assert started == []
+
+
+# ----------------------------------------------------- orphaned workers (issue 16, item 2)
+
+_ORPHAN_SCRIPT = """
+import multiprocessing.resource_tracker as rt, sys, time
+sys.path.insert(0, {root!r})
+from graspbench_core.executors import process_session, run_tasks
+from tests.executor_tasks import pid_of_worker
+with process_session(workers=2):
+    pids = {{o.result[1] for o in run_tasks(pid_of_worker, range(8), executor="process")}}
+    print(" ".join(map(str, sorted(pids))), rt._resource_tracker._pid, flush=True)
+    time.sleep(600)
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return False
+    return "\nState:\tZ" not in state  # a zombie has exited (pid 1 may not reap it)
+
+
+def test_workers_exit_when_the_parent_is_killed() -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from graspbench_core.tolerances import tol
+
+    root = str(Path(__file__).resolve().parents[1])
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _ORPHAN_SCRIPT.format(root=root)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        line = proc.stdout.readline().split()
+        assert line, "the script printed no worker pids"
+        pids = [int(p) for p in line if p != "None"]
+        assert len(pids) >= 1 and all(_alive(p) for p in pids)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    deadline = time.monotonic() + 3 * tol.parent_watch_interval_s + 5
+    while time.monotonic() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.1)
+    left = [p for p in pids if _alive(p)]
+    for p in left:  # do not leave them behind when the test fails
+        os.kill(p, signal.SIGKILL)
+    assert left == [], f"processes {left} outlived their parent"

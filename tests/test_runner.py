@@ -157,3 +157,16 @@ def test_bad_config_fails_before_work(tmp_path: Path, shared_data: Path) -> None
     with pytest.raises(ValueError, match="grippers"):
         load_config(cfg)
     assert not (tmp_path / "store").exists()
+
+
+def test_a_complete_store_starts_no_worker(
+    serial_store: Path, shared_data: Path, monkeypatch
+) -> None:
+    """Issue 16, item 1: rerunning a finished experiment with --workers 3 starts no process."""
+    from .executor_tasks import record_spawned_workers
+
+    started = record_spawned_workers(monkeypatch)
+    cfg = load_config(serial_store.parent / "store.toml")
+    summary = run_experiment(cfg, executor="process", workers=3)
+    assert summary.trials == 0 and summary.tasks_skipped["library"] == 1
+    assert started == []
