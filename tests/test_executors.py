@@ -166,3 +166,52 @@ def test_workers_exit_when_the_parent_is_killed() -> None:
     for p in left:  # do not leave them behind when the test fails
         os.kill(p, signal.SIGKILL)
     assert left == [], f"processes {left} outlived their parent"
+
+
+_RAY_ORPHAN_SCRIPT = """
+import os, sys, time
+sys.path.insert(0, {root!r})
+import ray
+from graspbench_core.executors import ray_session, run_tasks
+from tests.executor_tasks import pid_of_worker
+from pathlib import Path
+with ray_session(workers=2, temp_dir=Path({tmp!r})):
+    pids = {{o.result[1] for o in run_tasks(pid_of_worker, range(4), executor="ray")}}
+    node = ray._private.worker._global_node
+    pids |= {{p.process.pid for infos in node.all_processes.values() for p in infos}}
+    print(" ".join(map(str, sorted(pids))), flush=True)
+    time.sleep(600)
+"""
+
+
+def test_local_ray_processes_exit_when_the_driver_is_killed(tmp_path: Path) -> None:
+    """The Ray executor's side of item 2: Ray's own fate sharing ends a local instance."""
+    pytest.importorskip("ray")
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = str(Path(__file__).resolve().parents[1])
+    ray_dir = tempfile.mkdtemp(prefix="gbray-", dir="/tmp")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _RAY_ORPHAN_SCRIPT.format(root=root, tmp=ray_dir)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        pids = [int(p) for p in proc.stdout.readline().split()]
+        assert len(pids) >= 3 and all(_alive(p) for p in pids)  # workers, raylet, GCS ...
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.2)
+    left = [p for p in pids if _alive(p)]
+    for p in left:
+        os.kill(p, signal.SIGKILL)
+    shutil.rmtree(ray_dir, ignore_errors=True)
+    assert left == [], f"Ray processes {left} outlived their driver"
