@@ -24,7 +24,14 @@ key                       dtype / shape    meaning
 ``seed``                  int64 ()         the seed, or ``-1`` when none was given
 ``params_json``           str              JSON object: the sampling parameters used
 ``counts_json``           str              JSON object: kept / rejected counts by reason
+``content_sha256``        str              SHA-256 of the grasp data (see below); optional
 ========================  ===============  ==================================================
+
+``content_sha256`` is the hex SHA-256 of the keys in :data:`CHECKSUM_KEYS`, each as its name,
+dtype, shape and bytes in that order; written since graspbench checks its caches, verified
+when present (files written before lack it and are checked for finite values only). A file that
+fails any check raises :class:`CorruptGraspSetError` (or another ``ValueError`` naming the file
+and key); :func:`read_cached_candidates` moves such a cached file aside.
 
 Version 1 files (written before the gripper model was recorded) lack the two ``gripper_*``
 model keys: they are read with both as ``""`` (unknown), and a caller that needs the model (the
@@ -33,9 +40,12 @@ runner reusing a cached candidate set) refuses them with a message that says so.
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import io
 import json
-import zipfile
+import logging
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,14 +57,19 @@ from numpy.typing import ArrayLike, NDArray
 from .atomic import atomic_write_bytes
 
 __all__ = [
+    "CHECKSUM_KEYS",
     "GRASPSET_FORMAT",
     "GRASPSET_FORMAT_VERSION",
+    "CorruptGraspSetError",
     "GraspSet",
     "load_grasps",
+    "read_cached_candidates",
     "reuse_problem",
     "save_grasps",
     "store_candidates_path",
 ]
+
+log = logging.getLogger(__name__)
 
 GRASPSET_FORMAT = "graspbench.GraspSet"
 """Value of the ``format`` key of a grasp-set ``.npz`` file."""
@@ -64,6 +79,36 @@ _READABLE_VERSIONS = (1, 2)
 MODEL_SOURCES: tuple[str, ...] = ("real", "packaged", "approximate")
 """Values of ``GraspSet.gripper_model_source`` (besides ``""``, unknown)."""
 _V2_KEYS = ("gripper_model_source", "gripper_urdf_hash")
+
+CHECKSUM_KEYS = (
+    "T_o2g",
+    "width_m",
+    "contacts_m",
+    "gripper",
+    "mesh_hash",
+    "seed",
+    "params_json",
+    "counts_json",
+)
+"""The keys ``content_sha256`` covers (the grasps and what they were sampled for)."""
+_CHECKSUM_KEY = "content_sha256"
+CORRUPT_SUFFIX = ".corrupt"
+"""Appended to a cached candidate file that failed its checks when it is moved aside."""
+
+
+class CorruptGraspSetError(ValueError):
+    """A grasp-set file that cannot be read back as written (damaged bytes, checksum)."""
+
+
+def content_checksum(arrays: Mapping[str, np.ndarray]) -> str:
+    """Hex SHA-256 of :data:`CHECKSUM_KEYS` of an ``.npz``'s arrays (name, dtype, shape, bytes)."""
+    h = hashlib.sha256()
+    for key in CHECKSUM_KEYS:
+        a = np.ascontiguousarray(arrays[key])
+        h.update(f"{key}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
 
 _REQUIRED_KEYS = (
     "format",
@@ -210,9 +255,7 @@ def save_grasps(grasps: GraspSet, path: str | Path) -> Path:
     path = Path(path)
     if path.suffix != ".npz":
         path = path.with_name(path.name + ".npz")
-    buf = io.BytesIO()
-    np.savez(
-        buf,
+    arrays = dict(
         format=np.array(GRASPSET_FORMAT),
         format_version=np.array(GRASPSET_FORMAT_VERSION, dtype=np.int64),
         T_o2g=grasps.T_o2g,
@@ -227,6 +270,9 @@ def save_grasps(grasps: GraspSet, path: str | Path) -> Path:
         params_json=np.array(json.dumps(grasps.params, sort_keys=True)),
         counts_json=np.array(json.dumps(grasps.counts, sort_keys=True)),
     )
+    arrays[_CHECKSUM_KEY] = np.array(content_checksum(arrays))
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
     return path
 
@@ -267,15 +313,30 @@ def load_grasps(path: str | Path) -> GraspSet:
         raise FileNotFoundError(f"{path}: grasp set file not found")
     try:
         npz = np.load(path, allow_pickle=False)
-    except (ValueError, OSError, zipfile.BadZipFile) as exc:
-        raise ValueError(f"{path}: not a readable .npz file: {exc}") from exc
+    except Exception as exc:  # any damage: BadZipFile, EOFError, OSError, struct errors ...
+        raise CorruptGraspSetError(
+            f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})"
+        ) from exc
     if not isinstance(npz, np.lib.npyio.NpzFile):
         raise ValueError(f"{path}: expected an .npz archive (a graspbench GraspSet), got one array")
     with npz:
         try:
             data = {k: npz[k] for k in npz.files}
         except ValueError as exc:  # object arrays need pickle: not ours
+            if "allow_pickle" not in str(exc):
+                raise CorruptGraspSetError(f"{path}: a member is damaged ({exc})") from exc
             raise ValueError(f"{path}: contains a key graspbench cannot read: {exc}") from exc
+        except Exception as exc:  # CRC mismatch, truncated member, bad .npy header ...
+            raise CorruptGraspSetError(
+                f"{path}: a member is damaged ({type(exc).__name__}: {exc})"
+            ) from exc
+    try:
+        return _grasps_from_arrays(data, path)
+    except (TypeError, OverflowError, UnicodeError) as exc:  # damaged metadata values
+        raise CorruptGraspSetError(f"{path}: unreadable grasp set ({exc})") from exc
+
+
+def _grasps_from_arrays(data: Mapping[str, np.ndarray], path: Path) -> GraspSet:
     missing = [k for k in _REQUIRED_KEYS if k not in data]
     if "format" in data and _str_key(data, "format", path) != GRASPSET_FORMAT:
         raise ValueError(
@@ -326,6 +387,14 @@ def load_grasps(path: str | Path) -> GraspSet:
     if seed.shape != () or seed.dtype.kind not in "iu":
         raise ValueError(f"{path}: key 'seed' must be an integer scalar, got {seed.dtype}")
     seed_v = int(seed)
+    if _CHECKSUM_KEY in data:
+        recorded = _str_key(data, _CHECKSUM_KEY, path)
+        actual = content_checksum(data)
+        if recorded != actual:
+            raise CorruptGraspSetError(
+                f"{path}: content checksum mismatch (recorded {recorded[:12]}..., the data hash "
+                f"to {actual[:12]}...): the file was changed or damaged after it was written"
+            )
     return GraspSet(
         T_o2g=arrays["T_o2g"],
         width_m=arrays["width_m"],
@@ -338,6 +407,28 @@ def load_grasps(path: str | Path) -> GraspSet:
         counts={k: int(v) for k, v in _json_key(data, "counts_json", path).items()},
         **model,
     )
+
+
+def read_cached_candidates(path: str | Path) -> GraspSet | None:
+    """A cached candidate set, or None when there is none or it fails its checks.
+
+    A file that cannot be read back exactly as written (damaged, checksum mismatch, NaN, wrong
+    format) is logged by name and moved aside to ``<name>.corrupt`` (keeping the evidence), so
+    the caller samples it again; it is never fatal to anything else.
+    """
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        return load_grasps(path)
+    except ValueError as exc:
+        aside = path.with_name(path.name + CORRUPT_SUFFIX)
+        with contextlib.suppress(FileNotFoundError):  # another process moved it first
+            os.replace(path, aside)
+        log.warning(
+            "cached candidate set is unusable: %s; moved to %s, sampling it again", exc, aside
+        )
+        return None
 
 
 def store_candidates_path(store_root: Path, mesh_source: str, gripper: str, obj_id: int) -> Path:

@@ -40,7 +40,7 @@ from .bop import BopDataset, match_estimates, read_results
 from .bop.dataset import Instance
 from .config import ExperimentConfig, config_hash
 from .executors import ExecutorName, process_session, ray_session, run_tasks
-from .grasps import reuse_problem, store_candidates_path
+from .grasps import read_cached_candidates, reuse_problem, store_candidates_path
 from .pose_errors import ModelErrorContext, compute_pose_errors
 from .protocol import (
     RowContext,
@@ -587,15 +587,16 @@ def _sample_missing(
 ) -> dict[str, int]:
     """Sample (in the workers) the candidate sets not cached yet; the size of every set.
 
-    A task whose sampling fails is recorded as failed and left out.
+    Every cached set is verified first (checksum, finite values): a bad one is logged by name,
+    moved aside (``.corrupt``) and sampled again (same seed, same candidates). A task whose
+    sampling fails is recorded as failed and left out.
     """
-    from .grasps import GraspSet
-
     sizes: dict[str, int] = {}
     missing = []
     for t in tasks:
-        if Path(t.grasps_path).is_file():
-            sizes[t.task_id] = len(GraspSet.load(t.grasps_path))
+        cached = read_cached_candidates(t.grasps_path)
+        if cached is not None:
+            sizes[t.task_id] = len(cached)
         else:
             missing.append(t)
     for outcome in run_tasks(sample_task_grasps, missing, **run):
@@ -768,6 +769,10 @@ def run_experiment(
         done = store.done_tasks()
         ready = [t for t in eval_tasks if _library_of(t) in done]
         summary.blocked = len(eval_tasks) - len(ready)
+        # The candidate sets the evaluations to run need: a damaged one is sampled again first.
+        needed = {_library_of(t) for t in ready if t.task_id not in done}
+        run = {k: common[k] for k in ("executor", "workers", "address", "temp_dir")}
+        _sample_missing([t for t in lib_tasks if t.task_id in needed], store, summary, **run)
         _run_stage("eval", ready, store, summary, **common)
     # Merge the per-task files into segments: reports and status read a few files, not thousands.
     t_compact = time.perf_counter()

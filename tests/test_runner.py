@@ -170,3 +170,64 @@ def test_a_complete_store_starts_no_worker(
     summary = run_experiment(cfg, executor="process", workers=3)
     assert summary.trials == 0 and summary.tasks_skipped["library"] == 1
     assert started == []
+
+
+class _StopAfterFirstEvalError(Exception):
+    pass
+
+
+def _stop_at_first_eval(ev) -> None:
+    if ev.stage == "eval" and ev.tasks_done >= 1:
+        raise _StopAfterFirstEvalError
+
+
+def _nan_in(path: Path) -> None:
+    """Rewrite a candidate file with one NaN (a well-formed .npz, its checksum now wrong)."""
+    arrays = dict(np.load(path))
+    arrays["T_o2g"][0, 0, 3] = np.nan
+    np.savez(path, **arrays)
+
+
+def _flip_byte(path: Path, where: float = 0.5) -> None:
+    data = bytearray(path.read_bytes())
+    data[int(len(data) * where)] ^= 0x10
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("damage", [_nan_in, _flip_byte], ids=["nan", "byte_flip"])
+def test_a_damaged_candidate_file_is_moved_aside_and_sampled_again(
+    serial_store: Path, tmp_path: Path, shared_data: Path, caplog, damage
+) -> None:
+    """Issue 16, item 3: the library is done, the evaluations are not, its cached candidate file
+    is damaged: the rerun names it, moves it aside, samples it again and loses nothing."""
+    cfg = load_config(_config(tmp_path, shared_data, store="damaged"))
+    with pytest.raises(_StopAfterFirstEvalError):
+        run_experiment(cfg, executor="serial", progress=_stop_at_first_eval)
+    [npz] = (cfg.store / "grasps").rglob("*.npz")
+    damage(npz)
+    with caplog.at_level("WARNING", logger="graspbench_core.grasps"):
+        summary = run_experiment(cfg, executor="serial")
+    assert not summary.tasks_failed, summary.tasks_failed
+    assert summary.tasks_run["eval"] >= 1
+    assert str(npz) in caplog.text
+    assert npz.is_file() and npz.with_name(npz.name + ".corrupt").is_file()
+    pd.testing.assert_frame_equal(_rows(cfg.store), _rows(serial_store))
+
+
+def test_a_nan_in_a_cached_set_before_its_library_ran_does_not_abort_the_run(
+    serial_store: Path, tmp_path: Path, shared_data: Path
+) -> None:
+    from graspbench_core.bop import BopDataset
+    from graspbench_core.config import config_hash
+    from graspbench_core.runner import plan_library_tasks, sample_task_grasps
+
+    cfg = load_config(_config(tmp_path, shared_data, store="nan_lib"))
+    ResultsStore.open(
+        cfg.store, config_hash=config_hash(cfg), settings=cfg.results_changing_settings()
+    )
+    [task] = plan_library_tasks(cfg, BopDataset(cfg.dataset_root, split=cfg.split))
+    sample_task_grasps(task)
+    _nan_in(Path(task.grasps_path))
+    summary = run_experiment(cfg, executor="serial")
+    assert not summary.tasks_failed and summary.tasks_run["library"] == 1
+    pd.testing.assert_frame_equal(_rows(cfg.store), _rows(serial_store))

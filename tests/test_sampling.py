@@ -567,3 +567,59 @@ def test_runner_reuses_a_cached_candidate_set_only_for_the_same_gripper_model(
     np.savez(path, **v1)
     with pytest.raises(ValueError, match=r"obj_000005\.npz.*unknown model.*delete the file"):
         runner._grasps(task(None), mesh)
+
+
+# --------------------------------------------- verified candidate files (issue 16, items 3, 7)
+
+
+@pytest.fixture(scope="module")
+def saved_set(spec_of, tmp_path_factory) -> tuple[GraspSet, bytes]:
+    cube = trimesh.creation.box(extents=(0.04, 0.05, 0.06))
+    gs = sample_antipodal_grasps(cube, spec_of("wsg_50"), n_candidates=20, seed=1)
+    path = save_grasps(gs, tmp_path_factory.mktemp("npz") / "g.npz")
+    return gs, path.read_bytes()
+
+
+def test_every_byte_flip_of_an_npz_reads_back_exactly_or_fails_naming_the_file(
+    saved_set, tmp_path
+) -> None:
+    gs, data = saved_set
+    rng = np.random.default_rng(0)
+    outcomes = {"same": 0, "refused": 0}
+    for k, pos in enumerate(rng.choice(len(data), size=80, replace=False)):
+        flipped = bytearray(data)
+        flipped[pos] ^= 1 << int(rng.integers(8))
+        path = tmp_path / f"flip{k}.npz"
+        path.write_bytes(bytes(flipped))
+        try:
+            back = load_grasps(path)
+        except ValueError as exc:  # CorruptGraspSetError is one
+            assert str(path) in str(exc), exc
+            outcomes["refused"] += 1
+            continue
+        for key in ("T_o2g", "width_m", "contacts_m"):  # a flip outside the data: harmless
+            np.testing.assert_array_equal(getattr(back, key), getattr(gs, key))
+        outcomes["same"] += 1
+    assert outcomes["refused"] > outcomes["same"], outcomes  # most bytes are data
+
+
+def test_the_checksum_catches_a_changed_value_and_the_cache_moves_the_file_aside(
+    saved_set, tmp_path, caplog
+) -> None:
+    from graspbench_core.grasps import CorruptGraspSetError, read_cached_candidates
+
+    _, data = saved_set
+    (tmp_path / "g.npz").write_bytes(data)
+    arrays = dict(np.load(tmp_path / "g.npz"))
+    assert read_cached_candidates(tmp_path / "g.npz") is not None
+    arrays["width_m"] = arrays["width_m"] + 1e-9  # finite, well-formed, but not what was written
+    np.savez(tmp_path / "edited.npz", **arrays)
+    with pytest.raises(CorruptGraspSetError, match=r"edited\.npz: content checksum mismatch"):
+        load_grasps(tmp_path / "edited.npz")
+    arrays["width_m"][3] = np.nan
+    np.savez(tmp_path / "nan.npz", **arrays)
+    with caplog.at_level("WARNING", logger="graspbench_core.grasps"):
+        assert read_cached_candidates(tmp_path / "nan.npz") is None
+    assert not (tmp_path / "nan.npz").exists() and (tmp_path / "nan.npz.corrupt").is_file()
+    assert "nan.npz" in caplog.text and "NaN" in caplog.text
+    assert read_cached_candidates(tmp_path / "absent.npz") is None
