@@ -24,6 +24,14 @@ def _add_host_port(parser: argparse.ArgumentParser) -> None:
         "--port", type=int, default=8080, help="port (default 8080; a busy port is incremented)"
     )
     parser.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="also accept WebSockets from pages of this origin (scheme://host[:port], e.g. a "
+        "reverse proxy's public address; repeatable). Pages of any other site are refused",
+    )
+    parser.add_argument(
         "--workers",
         type=int,
         default=2,
@@ -103,6 +111,7 @@ def _serve(data_kwargs: dict, args: argparse.Namespace, *, title: str) -> int:
         worker_kind=args.worker_kind,
         interactive_workers=args.interactive_workers,
         options=SessionOptions(export_dir=str(args.export_dir)),
+        allow_origins=args.allow_origin,
     )
     server.prewarm()
     print(f"graspbench {title}: {data.summary().replace('**', '')}")
