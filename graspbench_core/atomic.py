@@ -31,6 +31,7 @@ def atomic_write(
 ) -> Path:
     """Write ``path`` atomically: ``write(fh)`` fills a temp file beside it, which is fsynced
     and renamed over ``path``; on any failure the temp file is removed and ``path`` is untouched.
+    An ``OSError`` without a file name (a full disk) is raised again naming ``path``.
 
     ``tmp_path``: the temp file's name when the caller needs its own naming (a store recognises
     and cleans up its stale temp files by name); default a unique hidden name beside ``path``.
@@ -53,6 +54,11 @@ def atomic_write(
                 fh.flush()
                 os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        if exc.filename is None:  # ENOSPC, EIO ... from a write: say which file
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+        raise
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -650,7 +650,8 @@ def _marker(target: Path) -> dict:
 
 def _write_marker(folder: Path, *, target: FetchTarget, url: str, sha256: str) -> None:
     stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
-    (folder / MARKER_NAME).write_text(
+    atomic_write_text(
+        folder / MARKER_NAME,
         json.dumps(
             {
                 "target": target,
@@ -662,7 +663,7 @@ def _write_marker(folder: Path, *, target: FetchTarget, url: str, sha256: str) -
             indent=1,
             sort_keys=True,
         )
-        + "\n"
+        + "\n",
     )
 
 

@@ -33,6 +33,7 @@ import pybullet as pb
 import trimesh
 from numpy.typing import NDArray
 
+from .atomic import atomic_write_text
 from .cache import cache_dir
 from .grippers import GripperSpec
 from .grippers.pybullet_model import GripperModel, load_gripper
@@ -213,7 +214,7 @@ def _write_obj_hulls(path: Path, hulls: list[trimesh.Trimesh]) -> None:
         lines.extend(f"v {x!r} {y!r} {z!r}" for x, y, z in np.asarray(h.vertices).tolist())
         lines.extend(f"f {a + base} {b + base} {c + base}" for a, b, c in h.faces.tolist())
         base += len(h.vertices)
-    path.write_text("\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n", fsync=False)  # a cache: rebuilt if lost
 
 
 @dataclass(frozen=True)

@@ -77,6 +77,7 @@ import pybullet as pb
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 
+from .atomic import atomic_write_text
 from .grippers import GripperSpec
 from .meshes import mesh_content_hash, mesh_name
 from .physics_world import MOUNT_FORCE_N, PhysicsParams, PhysicsWorld
@@ -349,7 +350,7 @@ class TrialRecording:
 
     def save_json(self, path: str | Path) -> Path:
         path = Path(path)
-        path.write_text(json.dumps(self.to_json_dict()))
+        atomic_write_text(path, json.dumps(self.to_json_dict()))
         return path
 
     @classmethod

@@ -219,3 +219,41 @@ def test_cli_bad_input_is_a_clear_error(tmp_path: Path, ycbv_dir: Path, capsys) 
     assert "rotation is not orthonormal" in capsys.readouterr().err
     assert main([*argv, "--out", str(tmp_path / "o.csv"), "--orthonormalize"]) == 0
     assert (tmp_path / "o.csv").is_file()
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_cli_out_is_atomic_on_a_full_disk(
+    tmp_path: Path, ycbv_dir: Path, shared_data: Path, capsys, monkeypatch, suffix: str
+) -> None:
+    """Issue 16, item 5: a disk that fills up mid-write leaves the earlier table in place."""
+    import errno
+
+    out = tmp_path / f"errors{suffix}"
+    res = shared_data / "pose_results" / "gdrnppso_ycbv-test.csv"
+    argv = ["pose-errors", "--dataset", str(ycbv_dir), "--results", str(res), "--out", str(out)]
+    assert main(argv) == 0
+    before = out.read_bytes()
+    writer = "to_csv" if suffix == ".csv" else "to_parquet"
+    real = getattr(pd.DataFrame, writer)
+
+    def full_disk(self, target=None, *args, **kwargs):
+        """Write the first bytes of the real output to ``target``, then fail like ENOSPC."""
+        import io
+
+        buf = io.BytesIO() if writer == "to_parquet" else None
+        data = real(self, buf, *args, **kwargs) if buf is not None else real(self, None, **kwargs)
+        data = buf.getvalue() if buf is not None else data.encode()
+        if target is not None:
+            if hasattr(target, "write"):
+                target.write(data[:100])
+            else:
+                Path(target).write_bytes(data[:100])
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(pd.DataFrame, writer, full_disk)
+    capsys.readouterr()
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert "No space left on device" in err and str(out) in err and len(err.splitlines()) == 1
+    assert out.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]  # no temp file left

@@ -30,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..atomic import atomic_write
     from ..bop import BopDataset, match_estimates, parse_results_name, read_results
     from ..pose_errors import ERROR_COLUMNS, pose_error_table
 
@@ -60,11 +61,10 @@ def run(args: argparse.Namespace) -> int:
     )
     matches = match_estimates(instances, estimates)
     table = pose_error_table(dataset, matches)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".csv":
-        table.to_csv(args.out, index=False)
-    else:
-        table.to_parquet(args.out, index=False)
+        atomic_write(args.out, lambda fh: fh.write(table.to_csv(index=False).encode("utf-8")))
+    else:  # a reader (or a full disk) never sees a half-written table in place of the last
+        atomic_write(args.out, lambda fh: table.to_parquet(fh, index=False))
     matched = table[table["matched"]]
     print(
         f"matched {len(matched)} / {len(table)} instances "
