@@ -106,6 +106,18 @@ class Tolerances:
     """A worker process checks this often whether the process that started it is still alive,
     and exits when it is not (seconds)."""
 
+    rotation_repairable: float = 0.1
+    """``--orthonormalize`` replaces a rotation by the nearest one only when it is a near-rotation:
+    ``det R > 0`` and max abs deviation of ``R.T @ R`` from identity at most this; anything else
+    (an all-zero R, a reflection, a scaled or random matrix) is refused."""
+
+    camera_distance_min_mm: float = 50.0
+    """A pose file whose translations lie closer to the camera than this (a results CSV's median,
+    a ``scene_gt`` instance) is in metres, not BOP's millimetres (mm)."""
+
+    camera_distance_max_mm: float = 50_000.0
+    """... and farther than this, in micrometres or another wrong unit (mm)."""
+
 
 tol = Tolerances()
 """The tolerances in force. Tests may compare against these, never against literals."""

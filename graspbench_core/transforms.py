@@ -66,9 +66,32 @@ def check_rotation(R: ArrayLike, *, name: str = "R", atol: float | None = None) 
     return R
 
 
-def orthonormalize(R: ArrayLike) -> Mat3:
-    """Nearest proper rotation to ``R`` (SVD projection). Only call when the caller asks for it."""
+def orthonormalize(R: ArrayLike, *, name: str = "R", max_deviation: float | None = None) -> Mat3:
+    """Nearest proper rotation to a near-rotation ``R`` (SVD projection). Only call when the
+    caller asks for it.
+
+    Refuses (``ValueError`` naming ``name``) what is not a slightly-off rotation: non-finite
+    values, ``det R <= 0`` (an all-zero R, a reflection) or ``max |R^T R - I|`` above
+    ``max_deviation`` (default ``tol.rotation_repairable``), whose "nearest rotation" would be
+    an arbitrary one.
+    """
+    limit = tol.rotation_repairable if max_deviation is None else max_deviation
     R = np.asarray(R, dtype=np.float64)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise ValueError(f"{name}: expected a finite 3x3 matrix to orthonormalize")
+    det = float(np.linalg.det(R))
+    if det <= 0:
+        what = "all zero" if not np.any(R) else ("a reflection" if det < 0 else "singular")
+        raise ValueError(
+            f"{name}: cannot orthonormalize: R is {what} (det = {det:.6g}); only near-rotations "
+            "with det > 0 are repaired"
+        )
+    dev = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    if dev > limit:
+        raise ValueError(
+            f"{name}: cannot orthonormalize: R is far from a rotation (max |R^T R - I| = "
+            f"{dev:.3g} > {limit:.3g}); only near-rotations are repaired"
+        )
     U, _, Vt = np.linalg.svd(R)
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
     return U @ D @ Vt

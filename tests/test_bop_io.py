@@ -131,15 +131,15 @@ def test_zero_padded_ids_and_duplicates_by_score(tmp_path: Path) -> None:
     p = _write(
         tmp_path,
         HEADER
-        + f"000048,000001,2,0.5,{R_ID},1 2 3,0.1\n"
-        + f"48,1,2,0.9,{R_ID},4 5 6,0.1\n"
-        + f"48,1,2,0.7,{R_ID},7 8 9,0.1\n",
+        + f"000048,000001,2,0.5,{R_ID},1 2 603,0.1\n"
+        + f"48,1,2,0.9,{R_ID},4 5 606,0.1\n"
+        + f"48,1,2,0.7,{R_ID},7 8 609,0.1\n",
     )
     ests = read_results(p)
     assert [e.scene_id for e in ests] == [48, 48, 48]
     kept = resolve_duplicates(ests)
     assert len(kept) == 1 and kept[0].score == 0.9
-    np.testing.assert_allclose(kept[0].T_c2o[:3, 3], [0.004, 0.005, 0.006])
+    np.testing.assert_allclose(kept[0].T_c2o[:3, 3], [0.004, 0.005, 0.606])
     two = resolve_duplicates(ests, {(48, 1, 2): 2})
     assert [e.score for e in two] == [0.9, 0.7]
 
@@ -172,7 +172,7 @@ def test_bad_results_lines_name_file_and_line(tmp_path: Path, line: str, message
 def test_non_orthonormal_R_is_fixed_only_when_asked(tmp_path: Path) -> None:
     R = tf.rotation_about_axis([1, 2, 3], 0.5)
     skewed = " ".join(repr(float(x)) for x in (R * 1.02).reshape(9))
-    p = _write(tmp_path, HEADER + f"48,1,2,0.9,{skewed},1 2 3,0.1\n")
+    p = _write(tmp_path, HEADER + f"48,1,2,0.9,{skewed},1 2 603,0.1\n")
     with pytest.raises(ValueError, match="not orthonormal"):
         read_results(p)
     (fixed,) = read_results(p, orthonormalize=True)
@@ -182,7 +182,7 @@ def test_non_orthonormal_R_is_fixed_only_when_asked(tmp_path: Path) -> None:
 def test_bad_results_header_and_lenient_reading(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="line 1: expected the header"):
         read_results(_write(tmp_path, "a,b,c\n"))
-    p = _write(tmp_path, HEADER + f"48,1,2,0.9,{R_ID},1 2 3,0.1\n48,1,3,0.9,{R_ID},1 2\n")
+    p = _write(tmp_path, HEADER + f"48,1,2,0.9,{R_ID},1 2 603,0.1\n48,1,3,0.9,{R_ID},1 2\n")
     good, problems = read_results_lenient(p)
     assert len(good) == 1 and good[0].obj_id == 2
     assert len(problems) == 1 and "line 3" in problems[0]
@@ -426,7 +426,7 @@ def test_writers_refuse_what_the_readers_would_refuse(tmp_path: Path) -> None:
 
 
 def test_results_header_is_optional_as_in_bop(tmp_path: Path) -> None:
-    row = f"48,1,2,0.9,{R_ID},1 2 3,0.1\n"
+    row = f"48,1,2,0.9,{R_ID},1 2 603,0.1\n"
     with_header = read_results(_write(tmp_path, HEADER + row, "a_ycbv-test.csv"))
     without = read_results(_write(tmp_path, row, "b_ycbv-test.csv"))
     assert [e.key_tuple for e in without] == [e.key_tuple for e in with_header] == [(48, 1, 2)]
@@ -462,7 +462,8 @@ def test_check_dataset_on_the_real_slice(ycbv_dir: Path, shared_data: Path) -> N
 def test_check_dataset_lists_every_problem(ycbv_dir: Path, tmp_path: Path) -> None:
     root = _mini_dataset(ycbv_dir, tmp_path)
     scene = root / "test" / "000001"
-    gt = {1: [GtEntry(2, np.eye(4)), GtEntry(5, np.eye(4))], 99: [GtEntry(14, np.eye(4))]}
+    T = tf.make_transform(t=[0.0, 0.0, 0.6])  # 600 mm in front of the camera
+    gt = {1: [GtEntry(2, T), GtEntry(5, T)], 99: [GtEntry(14, T)]}
     write_scene_gt(scene / "scene_gt.json", gt)
     write_scene_gt_info(
         scene / "scene_gt_info.json", {1: [GtInfoEntry((0, 0, 1, 1), (0, 0, 1, 1), 1, 1, 1, 1.0)]}
@@ -507,3 +508,68 @@ def test_cli_data_check_and_output_folder_errors(
     err = capsys.readouterr().err
     assert err.startswith("graspbench pose-errors: error:") and "out.csv" in err
     assert "Traceback" not in err
+
+
+# ------------------------------------------------- units and rotations (issue 16, item 6)
+
+
+def _in_metres(src: Path, dst: Path) -> Path:
+    """The real results CSV with every ``t`` divided by 1000 (a unit mistake)."""
+    lines = src.read_text().splitlines()
+    out = [lines[0]]
+    for line in lines[1:]:
+        f = line.split(",")
+        f[5] = " ".join(repr(float(x) / 1000.0) for x in f[5].split())
+        out.append(",".join(f))
+    dst.write_text("\n".join(out) + "\n")
+    return dst
+
+
+def test_results_in_metres_are_refused_with_the_fix(
+    ycbv_dir: Path, shared_data: Path, tmp_path: Path, capsys
+) -> None:
+    from graspbench_core.cli import main
+
+    real = shared_data / "pose_results" / "gdrnppso_ycbv-test.csv"
+    metres = _in_metres(real, tmp_path / "gdrnppso_ycbv-test.csv")
+    with pytest.raises(ValueError, match=r"t looks like metres: multiply by 1000") as err:
+        read_results(metres)
+    assert str(err.value).startswith(f"{metres}: median distance of t from the camera is 0.")
+    report = check_dataset(ycbv_dir, results=[metres], meshes=False)
+    assert [p for p in report.problems if "multiply by 1000" in p and str(metres) in p]
+    argv = ["pose-errors", "--dataset", str(ycbv_dir), "--results", str(metres)]
+    assert main([*argv, "--out", str(tmp_path / "errors.csv")]) == 1
+    err_text = capsys.readouterr().err
+    assert len(err_text.splitlines()) == 1 and "multiply by 1000" in err_text
+    assert not (tmp_path / "errors.csv").exists()
+    assert read_results(real)  # the real file, in mm, passes
+
+
+def test_one_scene_gt_translation_in_metres_is_a_problem(ycbv_dir: Path, tmp_path: Path) -> None:
+    root = _mini_dataset(ycbv_dir, tmp_path)
+    scene = root / "test" / "000001"
+    gt = read_scene_gt(scene / "scene_gt.json")
+    gt[1][1] = GtEntry(gt[1][1].obj_id, tf.make_transform(t=[0.0001, 0.0, 0.0008]))
+    write_scene_gt(scene / "scene_gt.json", gt)
+    report = check_dataset(root, meshes=False)
+    assert report.problems == (
+        f"{scene}/scene_gt.json image 1 instance 1: cam_t_m2c t from the camera is 0.806 mm "
+        f"(< 50 mm): t looks like metres: multiply by 1000 (BOP files are in millimetres)",
+    )
+
+
+@pytest.mark.parametrize(
+    ("R", "message"),
+    [
+        ("0 0 0 0 0 0 0 0 0", r"line 2: R: cannot orthonormalize: R is all zero"),
+        ("-1 0 0 0 1 0 0 0 1", r"line 2: R: cannot orthonormalize: R is a reflection"),
+        ("1 0 0 0 1 0 0 0 2", r"line 2: R: cannot orthonormalize: R is far from a rotation"),
+    ],
+)
+def test_orthonormalize_refuses_what_is_not_a_near_rotation(
+    tmp_path: Path, R: str, message: str
+) -> None:
+    p = _write(tmp_path, HEADER + f"48,1,2,0.9,{R},1 2 603,0.1\n")
+    with pytest.raises(ValueError, match=message) as err:
+        read_results(p, orthonormalize=True)
+    assert str(err.value).startswith(f"{p} line 2")

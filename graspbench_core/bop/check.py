@@ -14,10 +14,12 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from ..meshes import load_object_mesh
 from .dataset import find_model_file
 from .models_info import ModelInfo, read_models_info
-from .results import parse_results_name, read_results
+from .results import distance_unit_problem, parse_results_name, read_results
 from .scene_camera import read_scene_camera
 from .scene_gt import read_scene_gt
 from .scene_gt_info import read_scene_gt_info
@@ -78,6 +80,11 @@ def _scene(scene_dir: Path, infos: dict[int, ModelInfo], problems: list[str]) ->
         if im_id not in cams:
             problems.append(f"{scene_dir}/scene_camera.json: no entry for image {im_id}")
         for i, e in enumerate(entries):
+            unit = distance_unit_problem(float(np.linalg.norm(e.T_c2o[:3, 3])) * 1000.0)
+            if unit:
+                problems.append(
+                    f"{scene_dir}/scene_gt.json image {im_id} instance {i}: cam_t_m2c {unit}"
+                )
             if infos and e.obj_id not in infos:
                 problems.append(
                     f"{scene_dir}/scene_gt.json image {im_id} instance {i}: object id "

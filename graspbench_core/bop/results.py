@@ -27,10 +27,12 @@ from ..transforms import orthonormalize as _orthonormalize
 __all__ = [
     "RESULTS_HEADER",
     "Estimate",
+    "distance_unit_problem",
     "parse_results_name",
     "read_results",
     "read_results_lenient",
     "resolve_duplicates",
+    "units_problem",
     "write_results",
 ]
 
@@ -112,7 +114,7 @@ def _parse_row(row: list[str], where: str, line: int, orthonormalize: bool = Fal
         raise ValueError(f"{where}: score must be finite, got {row[3]!r}")
     R = _parse_floats(row[4], where, "R", 9).reshape(3, 3)
     if orthonormalize:
-        R = _orthonormalize(R)
+        R = _orthonormalize(R, name=f"{where}: R")
     check_rotation(R, name=f"{where}: R", atol=tol.rotation_orthonormal)
     t_mm = _parse_floats(row[5], where, "t", 3)
     try:
@@ -156,15 +158,47 @@ def read_results(path: str | Path, *, orthonormalize: bool = False) -> list[Esti
     ``orthonormalize`` asks to replace it by the nearest rotation (SVD) first.
     """
     path = Path(path)
-    return [
-        _parse_row(row, f"{path} line {ln}", ln, orthonormalize) for ln, row in _iter_rows(path)
-    ]
+    out = [_parse_row(row, f"{path} line {ln}", ln, orthonormalize) for ln, row in _iter_rows(path)]
+    problem = units_problem(out)
+    if problem:
+        raise ValueError(f"{path}: {problem}")
+    return out
+
+
+def units_problem(estimates: Iterable[Estimate]) -> str:
+    """Why the estimates' ``t`` cannot be BOP millimetres ('' when it can).
+
+    The median distance from the camera of the estimates with ``t != 0`` (failed estimates
+    with ``t = 0`` are normal) must lie within ``tol.camera_distance_min_mm`` ..
+    ``tol.camera_distance_max_mm``.
+    """
+    d_mm = np.array([np.linalg.norm(e.T_c2o[:3, 3]) * 1000.0 for e in estimates])
+    d_mm = d_mm[d_mm > 0]
+    if not len(d_mm):
+        return ""
+    return distance_unit_problem(float(np.median(d_mm)), what="median distance of t")
+
+
+def distance_unit_problem(distance_mm: float, *, what: str = "t") -> str:
+    """'' for a plausible camera distance in millimetres, else what is wrong and the fix."""
+    if distance_mm < tol.camera_distance_min_mm:
+        return (
+            f"{what} from the camera is {distance_mm:.3g} mm (< {tol.camera_distance_min_mm:g} "
+            "mm): t looks like metres: multiply by 1000 (BOP files are in millimetres)"
+        )
+    if distance_mm > tol.camera_distance_max_mm:
+        return (
+            f"{what} from the camera is {distance_mm:.3g} mm (> {tol.camera_distance_max_mm:g} "
+            "mm): t looks like micrometres: divide by 1000 (BOP files are in millimetres)"
+        )
+    return ""
 
 
 def read_results_lenient(
     path: str | Path, *, orthonormalize: bool = False
 ) -> tuple[list[Estimate], list[str]]:
-    """Like :func:`read_results` but skips bad lines; returns ``(estimates, problems)``."""
+    """Like :func:`read_results` but skips bad lines; returns ``(estimates, problems)``
+    (a unit problem of the whole file is one of them, its estimates kept)."""
     path = Path(path)
     good, problems = [], []
     for ln, row in _iter_rows(path):
@@ -172,6 +206,9 @@ def read_results_lenient(
             good.append(_parse_row(row, f"{path} line {ln}", ln, orthonormalize))
         except ValueError as exc:
             problems.append(str(exc))
+    problem = units_problem(good)
+    if problem:
+        problems.append(f"{path}: {problem}")
     return good, problems
 
 
