@@ -278,14 +278,20 @@ def load_gripper(
     flags = pb.URDF_USE_SELF_COLLISION if spec.self_collision else 0
     pos, orn = _pose_pb(T_w2g @ spec.T_g2base)
     with native_stdout_to_log(spec.urdf_path):  # PyBullet's per-link inertia warnings
-        body = pb.loadURDF(
-            spec.urdf_path,
-            pos,
-            orn,
-            globalScaling=spec.urdf_scale,
-            flags=flags,
-            physicsClientId=client,
-        )
+        try:
+            body = pb.loadURDF(
+                spec.urdf_path,
+                pos,
+                orn,
+                globalScaling=spec.urdf_scale,
+                flags=flags,
+                physicsClientId=client,
+            )
+        except pb.error as exc:  # malformed XML, a link without geometry, a bad mesh ...
+            raise ValueError(
+                f"{spec.urdf_path}: PyBullet could not load the URDF ({exc}); check that it is "
+                "well-formed URDF XML"
+            ) from exc
     if body < 0:
         raise ValueError(f"{spec.urdf_path}: PyBullet could not load the URDF")
     joints, links = _joint_maps(body, client)
