@@ -83,6 +83,12 @@ TrialValue = bool | int | float | str
 _RESULTS_HEADER = ("scene_id", "im_id", "obj_id", "score", "R", "t", "time")
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 _CONFIG_HASH_VERSION = 2
+MAX_CANDIDATES = 1_000_000
+"""Most candidates a library task may ask for (each is a trial; 10^6 is days of work)."""
+MAX_INT32 = 2**31 - 1
+"""Largest integer ``[trial]`` setting (PyBullet takes C ints)."""
+MAX_INT64 = 2**63 - 1
+"""Largest integer a config value may hold (stored as int64 in candidate files and rows)."""
 
 
 class ConfigError(ValueError):
@@ -309,7 +315,13 @@ class _Loader:
         return value
 
     def integer(
-        self, data: Mapping[str, Any], key: str, *, default: int | None, minimum: int
+        self,
+        data: Mapping[str, Any],
+        key: str,
+        *,
+        default: int | None,
+        minimum: int,
+        maximum: int = MAX_INT64,
     ) -> int:
         value = data.get(key.rsplit(".", 1)[-1], default)
         if value is None:
@@ -318,6 +330,8 @@ class _Loader:
             raise self.error(key, f"expected an integer, got {value!r}")
         if value < minimum:
             raise self.error(key, f"expected an integer >= {minimum}, got {value}")
+        if value > maximum:
+            raise self.error(key, f"expected an integer <= {maximum:,}, got {value:,}")
         return value
 
     def resolve(self, value: str) -> Path:
@@ -356,6 +370,8 @@ def _coerce_trial_value(
         ok = isinstance(value, bool)
     elif isinstance(default, int):
         ok = isinstance(value, int) and not isinstance(value, bool)
+        if ok and not 0 <= value <= MAX_INT32:  # type: ignore[operator]
+            raise ld.error(key, f"expected an integer in 0 .. {MAX_INT32:,}, got {value:,}")
     elif isinstance(default, float):
         ok = isinstance(value, int | float) and not isinstance(value, bool)
         value = float(value) if ok else value
@@ -396,7 +412,13 @@ def load_config(path: str | Path) -> ExperimentConfig:
     path = Path(path).expanduser().resolve()
     if not path.is_file():
         raise FileNotFoundError(f"experiment config {path} does not exist")
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = path.read_bytes()[: exc.start].count(b"\n") + 1
+        raise ConfigError(
+            path, "(encoding)", f"not UTF-8 text (byte {exc.start}: {exc.reason})", line
+        ) from exc
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -533,7 +555,9 @@ def load_config(path: str | Path) -> ExperimentConfig:
 
     sampling = ld.table(data, "sampling", required=False)
     ld.check_keys(sampling, "sampling", ("n_candidates", "seed", "collision_free"))
-    n_candidates = ld.integer(sampling, "sampling.n_candidates", default=5000, minimum=1)
+    n_candidates = ld.integer(
+        sampling, "sampling.n_candidates", default=5000, minimum=1, maximum=MAX_CANDIDATES
+    )
     seed = ld.integer(sampling, "sampling.seed", default=0, minimum=0)
     collision_free = sampling.get("collision_free", False)
     if not isinstance(collision_free, bool):

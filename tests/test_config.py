@@ -356,3 +356,52 @@ def test_library_only_experiment(workdir: Path) -> None:
     cfg = load_config(write(workdir, **{CONDITIONS_LINE: "conditions = []\n"}))
     assert cfg.conditions == () and cfg.evaluations() == ()
     assert [m.name for m in cfg.mesh_sources] == ["gt", "recon_a"]  # S_gen on both
+
+
+@pytest.mark.parametrize(
+    ("edit", "key", "message"),
+    [
+        ("time_step_s = 0", "trial.time_step_s", "expected a positive number, got 0.0"),
+        ("time_step_s = nan", "trial.time_step_s", "expected a positive number, got nan"),
+        ("time_step_s = inf", "trial.time_step_s", "expected a positive number, got inf"),
+        ("hold_time_s = -1", "trial.hold_time_s", "expected a number >= 0"),
+        ('protocol = "slow"', "trial.protocol", "expected one of 'fast', 'reference'"),
+        ("solver_iterations = 0", "trial.solver_iterations", "integer >= 1"),
+        (
+            "solver_iterations = 100000000000000000000",
+            "trial.solver_iterations",
+            "expected an integer in 0 .. 2,147,483,647",
+        ),
+        ("object_mass_kg = -0.2", "trial.object_mass_kg", "positive number"),
+    ],
+)
+def test_bad_trial_values_fail_at_load_naming_file_line_and_key(
+    workdir: Path, monkeypatch: pytest.MonkeyPatch, edit: str, key: str, message: str
+) -> None:
+    """Issue 16, item 8: with the real TrialSettings, before any store exists."""
+    monkeypatch.undo()
+    path = write(workdir, **{"time_step_s = 0.004166\nsolver_iterations = 50": edit})
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert err.value.key == key and message in str(err.value), str(err.value)
+    name = edit.split(" =")[0]
+    assert str(err.value).startswith(f"{path}:{line_of(path, name)}: {key}: ")
+    assert not (workdir / "out").exists()
+
+
+@pytest.mark.parametrize("value", ["1e20", "100000000000000000000", "1000001"])
+def test_n_candidates_is_bounded(workdir: Path, value: str) -> None:
+    path = write(workdir, **{"n_candidates = 200": f"n_candidates = {value}"})
+    with pytest.raises(ConfigError, match=r"sampling\.n_candidates: expected an integer") as err:
+        load_config(path)
+    assert err.value.line == line_of(path, "n_candidates =")
+
+
+def test_a_non_utf8_config_names_the_file_and_line(workdir: Path) -> None:
+    path = write(workdir)
+    lines = path.read_bytes().split(b"\n")
+    lines[3] = lines[3] + b" # caf\xe9"
+    path.write_bytes(b"\n".join(lines))
+    with pytest.raises(ConfigError, match=r"not UTF-8 text") as err:
+        load_config(path)
+    assert str(err.value).startswith(f"{path}:4: (encoding): ")
