@@ -707,7 +707,9 @@ def run_experiment(
     """Plan and run every task of ``cfg`` that the store does not hold yet.
 
     Raises before any work when the store was made with different results-changing settings
-    (``allow_mixed`` to add to it anyway), or when a file the config names is missing.
+    (``allow_mixed`` to add to it anyway), when another run holds the store
+    (:class:`~graspbench_core.store.StoreInUseError`), or when a file the config names is
+    missing.
     Tasks are run in parts of about ``chunk_trials`` trials (the stored rows do not depend on it).
     """
     if chunk_trials < 1:
@@ -738,7 +740,12 @@ def run_experiment(
         t_start=t_start,
         chunk_trials=chunk_trials,
     )
-    with session, cf.ThreadPoolExecutor(1, thread_name_prefix="graspbench-plan") as planner:
+    lock = store.run_lock()  # one run per store: a second one refuses, naming the first
+    with (
+        lock,
+        session,
+        cf.ThreadPoolExecutor(1, thread_name_prefix="graspbench-plan") as planner,
+    ):
         # One worker pool (or Ray instance) for both stages; the workers start while the
         # dataset is read here.
         dataset = BopDataset(cfg.dataset_root, split=cfg.split)
@@ -774,10 +781,10 @@ def run_experiment(
         run = {k: common[k] for k in ("executor", "workers", "address", "temp_dir")}
         _sample_missing([t for t in lib_tasks if t.task_id in needed], store, summary, **run)
         _run_stage("eval", ready, store, summary, **common)
-    # Merge the per-task files into segments: reports and status read a few files, not thousands.
-    t_compact = time.perf_counter()
-    store.compact()
-    log.info("compacted the store in %.1f s", time.perf_counter() - t_compact)
+        # Merge the per-task files into segments: reports and status read a few files.
+        t_compact = time.perf_counter()
+        store.compact()
+        log.info("compacted the store in %.1f s", time.perf_counter() - t_compact)
     summary.wall_s = time.perf_counter() - t_start
     return summary
 

@@ -10,6 +10,7 @@ Layout of a store folder::
       segments/s_<id>.parquet compacted task files (:meth:`ResultsStore.compact`); the task ids a
                               segment holds are in its Parquet metadata
       failures.jsonl          append-only log of failed task attempts (fsynced line by line)
+      run.lock                held (flock) by the one ``graspbench run`` writing the store
 
 Crash safety. A task file is written to a unique temp name in ``tasks/``, flushed and fsynced,
 then ``os.replace``d onto its final name and the folder is fsynced. Readers list only final names,
@@ -31,6 +32,7 @@ before the first ``/`` is the task *kind* used by :meth:`ResultsStore.progress` 
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import json
 import logging
@@ -39,7 +41,7 @@ import socket
 import time
 import traceback
 import uuid
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -56,9 +58,11 @@ from .results_schema import CATEGORICAL_COLUMNS, COLUMNS, OUTCOMES, SCHEMA, STAG
 __all__ = [
     "STORE_FORMAT",
     "STORE_VERSION",
+    "DamagedStoreFileError",
     "ResultsStore",
     "StageProgress",
     "StoreConfigMismatchError",
+    "StoreInUseError",
     "StoreProgress",
     "TaskFailure",
     "eval_task_id",
@@ -80,6 +84,7 @@ _TASKS = "tasks"
 _SEGMENTS = "segments"
 _SEG_PREFIX = "s_"
 _LOCK = "compact.lock"
+_RUN_LOCK = "run.lock"
 _META_TASK_IDS = b"graspbench.task_ids"
 _PREFIX = "t_"
 _SUFFIX = ".parquet"
@@ -286,10 +291,7 @@ class ResultsStore:
 
     @staticmethod
     def _read_meta(meta_path: Path) -> dict[str, Any]:
-        try:
-            meta = json.loads(meta_path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"results store {meta_path}: not valid JSON ({exc})") from exc
+        meta = _read_json(meta_path, "results store metadata")
         if meta.get("format") != STORE_FORMAT:
             raise ValueError(
                 f"results store {meta_path}: format is {meta.get('format')!r}, "
@@ -382,11 +384,20 @@ class ResultsStore:
         cache = self._segment_tasks
         for name in names:
             if name not in cache:
-                meta = pq.read_schema(self.segments_dir / name).metadata or {}
-                cache[name] = frozenset(json.loads(meta[_META_TASK_IDS].decode("utf-8")))
+                path = self.segments_dir / name
+                try:
+                    meta = pq.read_schema(path).metadata or {}
+                    ids = json.loads(meta[_META_TASK_IDS].decode("utf-8"))
+                except FileNotFoundError:  # compacted away meanwhile
+                    continue
+                except (pa.ArrowException, OSError, KeyError, ValueError) as exc:
+                    raise _damaged(path, exc) from exc
+                if not isinstance(ids, list) or not all(isinstance(t, str) for t in ids):
+                    raise _damaged(path, ValueError("its task id list is not a list of strings"))
+                cache[name] = frozenset(ids)
         for name in set(cache) - set(names):
             del cache[name]
-        return {name: cache[name] for name in names}
+        return {name: cache[name] for name in names if name in cache}
 
     def _committed_files(self) -> tuple[list[Path], set[str]]:
         """Files to read (segments, then loose task files no segment holds) and all task ids.
@@ -491,12 +502,16 @@ class ResultsStore:
             "host": socket.gethostname(),
         }
         line = (json.dumps(record, sort_keys=True) + "\n").encode("utf-8")
-        fd = os.open(self.root / _FAILURES, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        path = self.root / _FAILURES
         try:
-            os.write(fd, line)
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+            fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+            try:
+                os.write(fd, line)
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        except OSError as exc:  # ENOSPC ...: say which file
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
         log.warning("task %s failed: %s", task_id, record["error"])
 
     def failures(self, *, include_done: bool = False) -> dict[str, TaskFailure]:
@@ -533,6 +548,43 @@ class ResultsStore:
             if tid not in done
         }
 
+    # -- the writer's lock --------------------------------------------------------------------
+
+    @contextlib.contextmanager
+    def run_lock(self) -> Iterator[None]:
+        """Hold the store's run lock for the body, or raise :class:`StoreInUseError`.
+
+        One ``graspbench run`` at a time per store: an ``fcntl.flock`` on ``run.lock``, which
+        the kernel releases when its holder exits however it exits (SIGKILL included), so a
+        stale lock cannot outlive a dead run. The holder's pid, host and start time are written
+        into the file for the message the next run shows.
+        """
+        self._writable()
+        path = self.root / _RUN_LOCK
+        fh = open(path, "a+")  # noqa: SIM115 - held for the body
+        try:
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                fh.seek(0)
+                holder = fh.read().strip() or "another process"
+                raise StoreInUseError(
+                    f"results store {self.root} is in use by another graspbench run ({holder}; "
+                    f"lock {path}); wait for it to finish, or use another store"
+                ) from None
+            fh.seek(0)
+            fh.truncate()
+            fh.write(f"pid {os.getpid()} on {socket.gethostname()} since {_utc_now()}\n")
+            fh.flush()
+            try:
+                yield
+            finally:
+                fh.seek(0)
+                fh.truncate()
+                fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+        finally:
+            fh.close()
+
     # -- plan --------------------------------------------------------------------------------
 
     def write_plan(
@@ -551,19 +603,29 @@ class ResultsStore:
         plan = {"tasks": ids, "instances": [dict(r) for r in instances]}
         _atomic_write_text(self.root / _PLAN, json.dumps(plan))
 
-    def planned_instances(self) -> list[dict[str, Any]]:
-        """The plan's instance counts per (condition, estimator); [] without a plan."""
-        path = self.root / _PLAN
-        if not path.is_file():
-            return []
-        return list(json.loads(path.read_text(encoding="utf-8")).get("instances", []))
-
-    def planned_tasks(self) -> list[str] | None:
-        """The saved plan, or None when the runner saved none."""
+    def _plan(self) -> dict[str, Any] | None:
+        """plan.json checked (``tasks``: a list of strings, ``instances``: a list of objects);
+        None without one. A damaged plan raises ``ValueError`` naming it and the fix."""
         path = self.root / _PLAN
         if not path.is_file():
             return None
-        return list(json.loads(path.read_text(encoding="utf-8"))["tasks"])
+        plan = _read_json(path, "the runner's plan")
+        tasks, instances = plan.get("tasks"), plan.get("instances", [])
+        if not isinstance(tasks, list) or not all(isinstance(t, str) for t in tasks):
+            raise ValueError(f"{path}: 'tasks' must be a list of task ids; {_PLAN_FIX}")
+        if not isinstance(instances, list) or not all(isinstance(r, dict) for r in instances):
+            raise ValueError(f"{path}: 'instances' must be a list of objects; {_PLAN_FIX}")
+        return plan
+
+    def planned_instances(self) -> list[dict[str, Any]]:
+        """The plan's instance counts per (condition, estimator); [] without a plan."""
+        plan = self._plan()
+        return [] if plan is None else list(plan.get("instances", []))
+
+    def planned_tasks(self) -> list[str] | None:
+        """The saved plan, or None when the runner saved none."""
+        plan = self._plan()
+        return None if plan is None else list(plan["tasks"])
 
     # -- reading -----------------------------------------------------------------------------
 
@@ -608,12 +670,12 @@ class ResultsStore:
                 table = dataset.to_table(
                     columns=list(columns) if columns is not None else None, filter=expr
                 )
-            except OSError:
+            except (OSError, pa.ArrowException) as exc:
                 # a concurrent compaction (or replace) removed a listed file: list again
-                if attempt == 4 or all(Path(f).exists() for f in files):
-                    raise
-                log.debug("store %s changed while reading; retrying", self.root)
-                continue
+                if attempt < 4 and not all(Path(f).exists() for f in files):
+                    log.debug("store %s changed while reading; retrying", self.root)
+                    continue
+                raise _first_damaged(files, schema, exc) from exc
             return table.unify_dictionaries() if dictionary else table
         raise AssertionError("unreachable")  # pragma: no cover
 
@@ -672,6 +734,8 @@ class ResultsStore:
                 table = pq.read_table(path, schema=SCHEMA)
             except FileNotFoundError:  # replaced or removed meanwhile
                 continue
+            except (pa.ArrowException, OSError) as exc:
+                raise _damaged(path, exc) from exc
             batch.append((_task_id_from_filename(path.name), path, table))
             n_rows += table.num_rows
             if n_rows >= max_rows or i == len(todo) - 1:
@@ -783,6 +847,45 @@ def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             out[key] = v
     return out
+
+
+_PLAN_FIX = "delete it and rerun `graspbench run` (it is rewritten from the config)"
+
+
+def _read_json(path: Path, what: str) -> dict[str, Any]:
+    """A JSON object file of the store; anything else raises ``ValueError`` naming it."""
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: {what} is not valid JSON ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: {what} must be a JSON object, got {type(data).__name__}")
+    return data
+
+
+class DamagedStoreFileError(ValueError):
+    """A results file of the store (task file or segment) that cannot be read."""
+
+
+def _damaged(path: Path, exc: BaseException) -> DamagedStoreFileError:
+    return DamagedStoreFileError(
+        f"{path}: damaged results file ({type(exc).__name__}: {exc}); move it out of the store "
+        "and rerun `graspbench run` to compute its tasks again"
+    )
+
+
+def _first_damaged(files: Sequence[str], schema: pa.Schema, exc: BaseException) -> Exception:
+    """The error naming the first unreadable file of ``files`` (``exc`` itself if none is)."""
+    for f in files:
+        try:
+            pq.read_table(f, schema=schema)
+        except (pa.ArrowException, OSError) as file_exc:
+            return _damaged(Path(f), file_exc)
+    return exc if isinstance(exc, Exception) else RuntimeError(str(exc))
+
+
+class StoreInUseError(OSError):
+    """Another process runs an experiment into this store (:meth:`ResultsStore.run_lock`)."""
 
 
 def _pid_alive(pid: int) -> bool:

@@ -81,3 +81,141 @@ def test_trial_with_a_corrupt_npz(
         return
     assert rc == 1
     _one_line_error(capsys, str(bad))
+
+
+# ------------------------------------------------------------- the store's files (item 9)
+
+
+@pytest.fixture(scope="module")
+def built_store(tmp_path_factory) -> Path:
+    """A small finished experiment on the real slice (config beside its store)."""
+    from graspbench_core.config import load_config
+    from graspbench_core.runner import run_experiment
+
+    from .conftest import experiment_toml
+
+    tmp = tmp_path_factory.mktemp("built")
+    cfg = load_config(experiment_toml(tmp / "e.toml", store=tmp / "store", n_candidates=4))
+    summary = run_experiment(cfg, executor="serial")
+    assert not summary.tasks_failed
+    return tmp
+
+
+@pytest.fixture
+def store_copy(built_store: Path, tmp_path: Path) -> Path:
+    import shutil
+
+    from .conftest import experiment_toml
+
+    shutil.copytree(built_store / "store", tmp_path / "store")
+    experiment_toml(tmp_path / "e.toml", store=tmp_path / "store", n_candidates=4)
+    return tmp_path
+
+
+def test_a_damaged_segment_is_named(store_copy: Path, capsys) -> None:
+    store = store_copy / "store"
+    [segment] = (store / "segments").glob("*.parquet")
+    data = bytearray(segment.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    data[-12] ^= 0xFF  # the footer too
+    segment.write_bytes(bytes(data))
+    assert main(["status", str(store)]) == 1
+    _one_line_error(capsys, str(segment), "damaged results file")
+
+
+@pytest.mark.parametrize("text", ['{"tasks": [', '{"tasks": 3}', "[1, 2]", '{"x": 1}'])
+def test_a_bad_plan_is_named(store_copy: Path, capsys, text: str) -> None:
+    store = store_copy / "store"
+    (store / "plan.json").write_text(text)
+    assert main(["status", str(store)]) == 1
+    _one_line_error(capsys, str(store / "plan.json"))
+
+
+def test_a_non_utf8_config_is_named(store_copy: Path, capsys) -> None:
+    cfg = store_copy / "e.toml"
+    cfg.write_bytes(cfg.read_bytes().replace(b"[sampling]", b"[sampling] # \xff\xfe"))
+    assert main(["run", str(cfg), "--executor", "serial"]) == 1
+    _one_line_error(capsys, str(cfg), "not UTF-8")
+
+
+_HOLD_LOCK = """
+import sys, time
+from graspbench_core.store import ResultsStore
+store = ResultsStore.open(sys.argv[1], config_hash=ResultsStore.open(sys.argv[1],
+    read_only=True).config_hashes[-1])
+with store.run_lock():
+    print("locked", flush=True)
+    time.sleep(600)
+"""
+
+
+def test_a_second_run_on_the_same_store_refuses_and_a_dead_holder_frees_it(
+    store_copy: Path, capsys
+) -> None:
+    import signal
+    import subprocess
+    import sys
+
+    store = store_copy / "store"
+    holder = subprocess.Popen(
+        [sys.executable, "-c", _HOLD_LOCK, str(store)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        assert main(["run", str(store_copy / "e.toml"), "--executor", "serial"]) == 1
+        err = _one_line_error(capsys, str(store), f"pid {holder.pid}")
+        assert "in use by another graspbench run" in err
+    finally:
+        holder.send_signal(signal.SIGKILL)  # dies holding the lock: no clean-up runs
+        holder.wait()
+    assert main(["run", str(store_copy / "e.toml"), "--executor", "serial"]) == 0
+
+
+# ------------------------------------------------------------------ output paths (item 9)
+
+
+def test_trial_record_into_a_missing_folder_is_created_first(
+    ycbv_dir: Path, grippers_dir: Path, grasps_npz: Path, tmp_path: Path, capsys
+) -> None:
+    record = tmp_path / "new" / "deeper" / "rec.json"
+    mesh = ycbv_dir / "models" / MESH
+    argv = ["trial", "--mesh", str(mesh), "--gripper", "franka", "--grippers", str(grippers_dir)]
+    assert (
+        main([*argv, "--grasps", str(grasps_npz), "--grasp-id", "0", "--record", str(record)]) == 0
+    )
+    assert record.is_file() and record.stat().st_size > 0
+
+
+def test_trial_record_into_an_impossible_folder_fails_before_the_trial(
+    ycbv_dir: Path, grippers_dir: Path, grasps_npz: Path, tmp_path: Path, capsys, monkeypatch
+) -> None:
+    import graspbench_core.trial
+
+    def no_trial(*args, **kwargs):
+        raise AssertionError("the trial ran before the --record path was checked")
+
+    monkeypatch.setattr(graspbench_core.trial, "run_trial", no_trial)
+    (tmp_path / "a_file").write_text("x")
+    record = tmp_path / "a_file" / "rec.json"
+    mesh = ycbv_dir / "models" / MESH
+    argv = ["trial", "--mesh", str(mesh), "--gripper", "franka", "--grippers", str(grippers_dir)]
+    assert (
+        main([*argv, "--grasps", str(grasps_npz), "--grasp-id", "0", "--record", str(record)]) == 1
+    )
+    _one_line_error(capsys, str(record))
+
+
+def test_sample_out_an_existing_folder_writes_inside_it(
+    ycbv_dir: Path, grippers_dir: Path, tmp_path: Path, capsys
+) -> None:
+    from graspbench_core.grasps import load_grasps
+
+    out_dir = tmp_path / "sets"
+    out_dir.mkdir()
+    mesh = ycbv_dir / "models" / MESH
+    argv = ["sample", "--mesh", str(mesh), "--gripper", "franka", "-n", "3"]
+    assert main([*argv, "--grippers", str(grippers_dir), "--out", str(out_dir)]) == 0
+    written = out_dir / "obj_000002_franka.npz"
+    assert f"wrote {written}" in capsys.readouterr().out
+    assert len(load_grasps(written)) == 3
+    assert not (tmp_path / "sets.npz").exists()

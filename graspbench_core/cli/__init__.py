@@ -78,7 +78,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except (ValueError, OSError, KeyError) as exc:  # OSError: also IsADirectory, Permission
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-        print(f"graspbench {args.command}: error: {msg}", file=sys.stderr)
+        line = " ".join(str(msg).split())  # one line, whatever a library put in the message
+        print(f"graspbench {args.command}: error: {line}", file=sys.stderr)
         return 1
 
 

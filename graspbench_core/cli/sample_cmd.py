@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from .common import add_grippers_argument
+from .common import add_grippers_argument, check_output_file
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,7 +42,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     add_grippers_argument(p)
-    p.add_argument("--out", required=True, type=Path, help="output grasp set (.npz)")
+    p.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        help="output grasp set (.npz); an existing folder: <mesh>_<gripper>.npz inside it",
+    )
     p.set_defaults(func=run)
 
 
@@ -59,6 +64,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.n_candidates < 1:
         raise ValueError(f"-n must be >= 1, got {args.n_candidates}")
+    if args.out.is_dir():  # a folder: the set goes inside it, named after mesh and gripper
+        args.out = args.out / f"{args.mesh.stem}_{args.gripper}.npz"
+    check_output_file(args.out, option="--out")
     mesh = load_object_mesh(args.mesh, file_units=args.mesh_units)
     spec = resolve_gripper(args.gripper, grippers_dir=args.grippers)
     t0 = time.perf_counter()

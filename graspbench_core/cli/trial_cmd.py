@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..transforms import euler_xyz_deg_to_matrix, make_transform
-from .common import add_grippers_argument
+from .common import add_grippers_argument, check_output_file
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -71,6 +71,8 @@ def run(args: argparse.Namespace) -> int:
     from ..meshes import load_object_mesh
     from ..trial import TrialSettings, run_trial
 
+    if args.record is not None:  # before the trial: a bad destination must not waste it
+        check_output_file(args.record, option="--record")
     mesh = load_object_mesh(args.mesh, file_units=args.mesh_units)
     spec = get_gripper(args.gripper, grippers_dir=args.grippers)
     grasps = load_grasps(args.grasps)
