@@ -524,13 +524,15 @@ class ResultsStore:
             return {}
         counts: dict[str, int] = {}
         latest: dict[str, dict[str, Any]] = {}
-        for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
-            if not line.strip():
+        for lineno, raw in enumerate(path.read_bytes().splitlines(), 1):
+            if not raw.strip():
                 continue
             try:
-                rec = json.loads(line)
+                rec = json.loads(raw.decode("utf-8"))
                 task_id = rec["task_id"]
-            except (json.JSONDecodeError, KeyError, TypeError):
+                if not isinstance(task_id, str):
+                    raise TypeError(task_id)
+            except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError):
                 log.warning("%s:%d: unreadable failure record skipped", path, lineno)
                 continue
             counts[task_id] = counts.get(task_id, 0) + 1
