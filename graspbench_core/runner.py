@@ -40,7 +40,7 @@ from .bop import BopDataset, match_estimates, read_results
 from .bop.dataset import Instance
 from .config import ExperimentConfig, config_hash
 from .executors import ExecutorName, process_session, ray_session, run_tasks
-from .grasps import reuse_problem, store_candidates_path
+from .grasps import read_cached_candidates, reuse_problem, store_candidates_path
 from .pose_errors import ModelErrorContext, compute_pose_errors
 from .protocol import (
     RowContext,
@@ -587,15 +587,16 @@ def _sample_missing(
 ) -> dict[str, int]:
     """Sample (in the workers) the candidate sets not cached yet; the size of every set.
 
-    A task whose sampling fails is recorded as failed and left out.
+    Every cached set is verified first (checksum, finite values): a bad one is logged by name,
+    moved aside (``.corrupt``) and sampled again (same seed, same candidates). A task whose
+    sampling fails is recorded as failed and left out.
     """
-    from .grasps import GraspSet
-
     sizes: dict[str, int] = {}
     missing = []
     for t in tasks:
-        if Path(t.grasps_path).is_file():
-            sizes[t.task_id] = len(GraspSet.load(t.grasps_path))
+        cached = read_cached_candidates(t.grasps_path)
+        if cached is not None:
+            sizes[t.task_id] = len(cached)
         else:
             missing.append(t)
     for outcome in run_tasks(sample_task_grasps, missing, **run):
@@ -706,7 +707,9 @@ def run_experiment(
     """Plan and run every task of ``cfg`` that the store does not hold yet.
 
     Raises before any work when the store was made with different results-changing settings
-    (``allow_mixed`` to add to it anyway), or when a file the config names is missing.
+    (``allow_mixed`` to add to it anyway), when another run holds the store
+    (:class:`~graspbench_core.store.StoreInUseError`), or when a file the config names is
+    missing.
     Tasks are run in parts of about ``chunk_trials`` trials (the stored rows do not depend on it).
     """
     if chunk_trials < 1:
@@ -719,12 +722,13 @@ def run_experiment(
         allow_mixed=allow_mixed,
     )
     grippers_dir = str(cfg.gripper_assets) if cfg.gripper_assets else None
-    if executor == "ray":
+    expected = _expected_tasks(store)
+    if executor == "ray" and expected != 0:
         session = ray_session(workers=workers, address=address, temp_dir=ray_temp_dir)
     elif executor == "process":
         warm = functools.partial(_warm_worker, tuple((g, grippers_dir) for g in cfg.grippers))
-        session = process_session(workers=workers, warm_up=warm)
-    else:
+        session = process_session(workers=workers, warm_up=warm, tasks=expected)
+    else:  # serial, or Ray for a complete store (started by a stage only if it has work)
         session = contextlib.nullcontext()
     summary = RunSummary()
     common = dict(
@@ -736,7 +740,12 @@ def run_experiment(
         t_start=t_start,
         chunk_trials=chunk_trials,
     )
-    with session, cf.ThreadPoolExecutor(1, thread_name_prefix="graspbench-plan") as planner:
+    lock = store.run_lock()  # one run per store: a second one refuses, naming the first
+    with (
+        lock,
+        session,
+        cf.ThreadPoolExecutor(1, thread_name_prefix="graspbench-plan") as planner,
+    ):
         # One worker pool (or Ray instance) for both stages; the workers start while the
         # dataset is read here.
         dataset = BopDataset(cfg.dataset_root, split=cfg.split)
@@ -767,13 +776,26 @@ def run_experiment(
         done = store.done_tasks()
         ready = [t for t in eval_tasks if _library_of(t) in done]
         summary.blocked = len(eval_tasks) - len(ready)
+        # The candidate sets the evaluations to run need: a damaged one is sampled again first.
+        needed = {_library_of(t) for t in ready if t.task_id not in done}
+        run = {k: common[k] for k in ("executor", "workers", "address", "temp_dir")}
+        _sample_missing([t for t in lib_tasks if t.task_id in needed], store, summary, **run)
         _run_stage("eval", ready, store, summary, **common)
-    # Merge the per-task files into segments: reports and status read a few files, not thousands.
-    t_compact = time.perf_counter()
-    store.compact()
-    log.info("compacted the store in %.1f s", time.perf_counter() - t_compact)
+        # Merge the per-task files into segments: reports and status read a few files.
+        t_compact = time.perf_counter()
+        store.compact()
+        log.info("compacted the store in %.1f s", time.perf_counter() - t_compact)
     summary.wall_s = time.perf_counter() - t_start
     return summary
+
+
+def _expected_tasks(store: ResultsStore) -> int | None:
+    """Tasks of the saved plan not done yet (None without a plan): with 0 no worker is started
+    up front (a stage that finds work after all starts them)."""
+    planned = store.planned_tasks()
+    if planned is None:
+        return None
+    return len(set(planned) - store.done_tasks())
 
 
 def _library_of(task: EvalTask) -> str:
