@@ -663,7 +663,8 @@ def frame_grasp(
     tcp, y, z = T[:3, 3], T[:3, 1], T[:3, 2]
     direction = y - 0.35 * z
     direction /= np.linalg.norm(direction)
-    up = -z if abs(z[2]) < 0.95 else np.array([0.0, 0.0, 1.0])
+    # the world stays upright unless the camera would look straight down or up
+    up = np.array([0.0, 0.0, 1.0]) if abs(direction[2]) < 0.95 else -z
     return tcp + direction * distance_m, tcp.copy(), up
 
 

@@ -218,10 +218,10 @@ class ClientSession:
         self._touched = True
         return self._apply(**changes)
 
-    def _apply(self, **changes: object) -> Resolved:
+    def _apply(self, *, reframe: bool = False, **changes: object) -> Resolved:
         with self._lock:
             self.selection = self.selection.with_(**changes)
-            self.refresh()
+            self.refresh(first=reframe)
             return self.resolved
 
     # ---- first view -----------------------------------------------------------------------
@@ -233,6 +233,7 @@ class ClientSession:
         if found is not None and not self._touched:
             s = found.selection
             self._apply(
+                reframe=True,  # the camera moves with the page (the user has not chosen)
                 image=s.image,
                 inst=s.inst,
                 gripper=s.gripper,
@@ -594,7 +595,7 @@ class ClientSession:
         inst = self.resolved.instance
         pos, target = look_from(
             T_w2o,
-            max(0.35, 3.5 * diameter_m),
+            max(0.5, 4.0 * diameter_m),  # the object and a gripper around it
             None if inst is None else np.asarray(inst.T_w2c)[:3, 3],
         )
         try:
@@ -886,7 +887,7 @@ class ClientSession:
             self.plots.update(
                 self._rows_for_plots(),
                 self.resolved,
-                from_store=self.data.known_rows() is not None,
+                from_store=self.data.store_path is not None,
                 worst=self._worst(),
             )
         except Exception:
@@ -896,7 +897,12 @@ class ClientSession:
         """Create the plotly side panel (once)."""
         with self._lock:
             if self.plots is None:
-                self.plots = PlotsPanel(self.client.gui, on_pick=self._on_pick)
+                self.plots = PlotsPanel(
+                    self.client.gui,
+                    on_pick=self._on_pick,
+                    df=self._rows_for_plots(),
+                    resolved=self.resolved,
+                )
                 if self.charts_panel is not None:
                     self.charts_panel.opened()
                 self._update_plots()
@@ -956,7 +962,9 @@ class ClientSession:
         )
         archive = out.with_suffix(".zip")
         try:
-            self.client.send_file_download(archive.name, archive.read_bytes())
+            self.client.send_file_download(
+                archive.name, archive.read_bytes(), save_immediately=True
+            )
         except Exception:
             log.debug("file download failed", exc_info=True)
         return str(out)

@@ -29,9 +29,10 @@ class PhaseMotion:
     first_frame: int
     last_frame: int
     moved_mm: float
-    """Translation of the object origin from the phase's first to its last frame (mm)."""
+    """Translation of the object origin over the phase (mm): from its first frame to the first
+    frame of the next phase (to its own last frame for the last phase)."""
     turned_deg: float
-    """Rotation of the object over the same frames (deg)."""
+    """Rotation of the object over the same span (deg)."""
 
 
 @dataclass(frozen=True)
@@ -59,13 +60,14 @@ def phase_motions(frames: Sequence[TrialFrame]) -> tuple[PhaseMotion, ...]:
     out: list[PhaseMotion] = []
     starts = [i for i, f in enumerate(frames) if i == 0 or f.phase != frames[i - 1].phase]
     for k, i in enumerate(starts):
-        j = starts[k + 1] if k + 1 < len(starts) else len(frames) - 1
+        last = k + 1 == len(starts)
+        j = len(frames) - 1 if last else starts[k + 1]
         a, b = frames[i].T_w2o, frames[j].T_w2o
         out.append(
             PhaseMotion(
                 phase=frames[i].phase,
                 first_frame=i,
-                last_frame=j,
+                last_frame=j if last else j - 1,
                 moved_mm=float(np.linalg.norm(b[:3, 3] - a[:3, 3]) * 1e3),
                 turned_deg=_turn_deg(a[:3, :3], b[:3, :3]),
             )

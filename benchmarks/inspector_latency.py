@@ -1,5 +1,7 @@
 """Inspector latency: Run trial → first streamed frame / outcome label, with 1 and 5 clients;
-and `graspbench demo` start → ready with the dataset cached.
+`graspbench demo` start → ready with the dataset cached; and time to the first filled filter
+(a new page shows grasps that hold at the GT pose and fail at the estimate), with an empty
+results cache (the first-view scout evaluates in the background) and with a warm one.
 
 Clients are real websocket connections speaking viser's protocol (``viser-v1.1.1``), so the
 server builds a full session (scene, panels) for each; the "click" is the server-side call the
@@ -28,7 +30,7 @@ from websockets.sync.client import connect
 from app.cli import demo_data_kwargs
 from app.data import InspectorData
 from app.server import InspectorServer
-from app.session import ClientSession
+from app.session import ClientSession, SessionOptions
 from graspbench_core.demo.make import make_demo
 
 N_RUNS = 6
@@ -122,6 +124,38 @@ def _instrument(s: ClientSession) -> dict[str, float]:
     s.player._show = show_wrapped
     s.trial_panel.finished = finished_wrapped
     return marks
+
+
+def time_to_filled_filter(root: Path, cache: Path) -> tuple[float, float, str]:
+    """Seconds from a server's start on the demo (results cache in ``cache``) to a connected
+    page listing at least one "gt success -> est fail" grasp; and from the page's connection.
+    Returns ``(from_start_s, from_connect_s, what the page shows)``."""
+    import os
+
+    os.environ["GRASPBENCH_CACHE"] = str(cache)
+    t0 = time.perf_counter()
+    data = InspectorData(**demo_data_kwargs(root))
+    server = InspectorServer(data, port=_free_port(), workers=2, worker_kind="process")
+    server.prewarm()
+    browser = FakeBrowser(server.port)
+    try:
+        (s,) = server.wait_for_sessions(1, timeout_s=120)
+        t_connect = time.perf_counter()
+        end = t_connect + 300
+        while time.perf_counter() < end:
+            if (
+                s.selection.grasp_filter == "gt success -> est fail"
+                and len(s.select_panel.grasp_ids) > 0
+            ):
+                break
+            time.sleep(0.05)
+        t = time.perf_counter()
+        shown = s.first_view.describe() if s.first_view is not None else "(nothing found)"
+    finally:
+        browser.close()
+        server.stop()
+        os.environ.pop("GRASPBENCH_CACHE", None)
+    return t - t0, t - t_connect, shown
 
 
 def simulating_grasps(server: InspectorServer, limit: int = 20) -> list[int]:
@@ -220,7 +254,15 @@ def main() -> None:
         if kind == "process"
         else f"trial workers: 2 + 4 interactive-only {kind}s"
     )
-    server = InspectorServer(data, port=_free_port(), workers=2, worker_kind=kind)
+    # trial latency on the first image's first instance: no first view, no background
+    # evaluations competing with the clicks (what the figures measured before issue 14)
+    server = InspectorServer(
+        data,
+        port=_free_port(),
+        workers=2,
+        worker_kind=kind,
+        options=SessionOptions(first_view=False, auto_evaluate=False),
+    )
     server.prewarm(wait=True)
     grasps = simulating_grasps(server)
     print(f"grasps of the default selection that get past the approach: {grasps}")
@@ -244,9 +286,17 @@ def main() -> None:
     finally:
         server.stop()
     import inspect
+    import tempfile
 
     from graspbench_core.trial import run_trial
 
+    with tempfile.TemporaryDirectory(prefix="graspbench-latency-") as tmp:
+        for label in ("empty results cache", "warm results cache"):
+            total, page, shown = time_to_filled_filter(root, Path(tmp))
+            print(
+                f"first filled filter ({label}): {total:.1f} s after the server started, "
+                f"{page:.1f} s after the page connected: {shown}"
+            )
     if "on_frame" in inspect.signature(run_trial).parameters:
         print("streaming: frames reach the page while the trial runs (run_trial on_frame)")
     else:

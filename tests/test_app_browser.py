@@ -41,6 +41,10 @@ GRIPPER = "robotiq_3f"
 parallel grippers all collide; the Robotiq 3F has grasps that hold and grasps that collide."""
 
 
+SERVER_LOG: list[str] = []
+"""Every line the demo server printed (its log included)."""
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -61,7 +65,8 @@ def demo_server(tmp_path_factory):
         text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
-    lines: list[str] = []
+    lines = SERVER_LOG
+    lines.clear()
     ready = threading.Event()
 
     def pump() -> None:
@@ -203,6 +208,42 @@ def _wait_outcome(page, timeout_s: float = 30.0) -> str:
     raise AssertionError(f"no outcome label after {timeout_s} s")
 
 
+def _go_default(page, data, gripper: str = GRIPPER) -> None:
+    """Put the page on the first image's first instance with ``gripper`` (pages open on the
+    first view worth looking at, which may be elsewhere)."""
+    from app.panels.selection import image_label, instance_label
+
+    image = data.images[0]
+    _choose(page, "Grasp filter", "all")  # first: a filter moves the grasp into it
+    _choose(page, "Estimator", data.estimators[0])
+    _choose(page, "Image", image_label(*image))
+    _choose(page, "Instance", instance_label(0, data.image_instances(*image)[0].obj_id))
+    _choose(page, "Gripper", gripper)
+    _set_number(page, "Grasp", 0)
+
+
+def _dismiss_toasts(page) -> None:
+    for alert in page.get_by_role("alert").all():  # the software-rendering toast
+        with contextlib.suppress(Exception):
+            alert.get_by_role("button").first.click(timeout=1000)
+
+
+def _shoot(page, path: Path) -> Path:
+    """A screenshot of the whole page at ``path`` (look at them: tests write them)."""
+    _dismiss_toasts(page)
+    time.sleep(1.5)
+    page.screenshot(path=str(path))
+    return path
+
+
+def _node(page, name: str, expr: str = "!!o"):
+    """``expr`` of the three.js object of scene node ``name`` (``o``), None when absent."""
+    return page.evaluate(
+        f"() => {{ const o = window.__viserMutable.nodeRefFromName[{name!r}];"
+        f" return o ? ({expr}) : null; }}"
+    )
+
+
 def _gripper_position(page):
     return page.evaluate(
         "() => { const d = window.__viserMutable.nodePoseData['/gripper_est'];"
@@ -224,7 +265,7 @@ def test_run_trial_streams_phases_and_matches_direct_call(demo_server, demo_data
 
     t0 = time.perf_counter()
     page = _open(browser, demo_server)
-    _choose(page, "Gripper", GRIPPER)
+    _go_default(page, demo_data)
     page.get_by_text(re.compile(r"grasp \*?\*?0\*?\*? of")).first.wait_for(timeout=30_000)
     _set_number(page, "Grasp", grasp)
     page.get_by_text(f"grasp {grasp} of", exact=False).first.wait_for(timeout=30_000)
@@ -266,12 +307,14 @@ def test_run_trial_streams_phases_and_matches_direct_call(demo_server, demo_data
         final = _gripper_position(page)
     np.testing.assert_allclose(final, expected, atol=1e-4)
 
-    # export the replay; the static page plays it from a plain HTTP server
+    # export the replay: the browser downloads a zip; its player also runs from a plain HTTP
+    # server (the page-without-server case: test_export_downloads_a_zip_that_plays_from_disk)
     page.get_by_text("Export", exact=True).first.click()
-    page.get_by_role("button", name="Export replay").click()
-    page.get_by_text("written to", exact=False).first.wait_for(timeout=60_000)
-    text = page.get_by_text("written to", exact=False).first.inner_text()
-    folder = Path(re.search(r"written to (\S+?):", text)[1])
+    with page.expect_download(timeout=60_000) as dl:
+        page.get_by_role("button", name="Export replay").click()
+    assert dl.value.suggested_filename.endswith(".zip")
+    text = page.locator("[data-export]").first.inner_text()
+    folder = Path(re.search(r"kept on the server in (\S+?)\.?$", text.strip())[1])
     assert (folder / "recording.viser").is_file() and (folder / "index.html").is_file()
     page.close()
     port = _free_port()
@@ -300,8 +343,9 @@ def test_run_trial_streams_phases_and_matches_direct_call(demo_server, demo_data
         http.terminate()
 
 
-def test_screenshot_shows_green_gt_and_red_estimate(demo_server, browser, tmp_path):
+def test_screenshot_shows_green_gt_and_red_estimate(demo_server, demo_data, browser, tmp_path):
     page = _open(browser, demo_server)
+    _go_default(page, demo_data)
     page.get_by_text("What-if pose error").first.click()
     _set_number(page, "tx (mm)", 45)
     page.get_by_text("45.0 mm").first.wait_for(timeout=30_000)  # te in the pose errors
@@ -335,7 +379,7 @@ def test_two_pages_get_independent_trials(demo_server, demo_data, browser):
     a, b = _open(browser, demo_server, small=True), _open(browser, demo_server, small=True)
     t1 = time.perf_counter()
     for page, g in ((a, ga), (b, gb)):
-        _choose(page, "Gripper", GRIPPER)
+        _go_default(page, demo_data)
         page.get_by_text(re.compile(r"grasp \*?\*?0\*?\*? of")).first.wait_for(timeout=30_000)
         _set_number(page, "Grasp", g)
         page.get_by_text(f"grasp {g} of", exact=False).first.wait_for(timeout=30_000)
@@ -370,6 +414,7 @@ def test_scene_graph_holds_every_instance_once_after_switches(demo_server, demo_
     insts = demo_data.image_instances(*image)
     assert len(insts) >= 3
     page = _open(browser, demo_server)
+    _go_default(page, demo_data)
     try:
         for k in (1, 2, 0):
             _choose(page, "Instance", instance_label(k, insts[k].obj_id))
@@ -382,3 +427,255 @@ def test_scene_graph_holds_every_instance_once_after_switches(demo_server, demo_
             assert got == want, (k, got)
     finally:
         page.close()
+
+
+RHO = re.compile(r"ρ = (-?\d\.\d\d|nan) \(n=\d+\)")
+VIEWPORTS = ((1400, 900), (1024, 700))
+"""The two window sizes every screenshot of the issue 14 tests is taken at."""
+
+
+def _both_sizes(page, tmp_path: Path, name: str) -> list[Path]:
+    out = []
+    for w, h in VIEWPORTS:
+        page.set_viewport_size({"width": w, "height": h})
+        out.append(_shoot(page, tmp_path / f"{name}-{w}x{h}.png"))
+    print("screenshots:", *out)
+    return out
+
+
+def _wait(predicate, timeout_s: float = 30.0, what: str = "condition"):
+    end = time.perf_counter() + timeout_s
+    value = predicate()
+    while not value and time.perf_counter() < end:
+        time.sleep(0.1)
+        value = predicate()
+    assert value, f"timed out waiting for {what}"
+    return value
+
+
+def _grasp_info(page) -> str:
+    return page.get_by_text(re.compile(r"(pass the filter|no grasp passes)")).first.inner_text()
+
+
+def test_first_view_opens_on_grasps_that_fail_at_the_estimate(demo_server, browser, tmp_path):
+    """Item 2: a new page opens (or, while the scout still looks, moves) on an instance and
+    gripper whose grasps hold at the GT pose and fail at the estimate; the filter is filled
+    without a click."""
+    page = _open(browser, demo_server)
+    try:
+        page.get_by_text("First view:", exact=False).first.wait_for(timeout=240_000)
+        info = page.get_by_text("First view:", exact=False).first.inner_text()
+        m = re.search(r"(\d+) of (\d+) grasps that hold at the GT pose fail at the estimate", info)
+        assert m and 1 <= int(m[1]) <= int(m[2]), info
+        combo = page.get_by_role("combobox", name="Grasp filter")
+        _wait(lambda: combo.input_value() == "gt success -> est fail", what="the filter")
+
+        def filled() -> str:
+            t = _grasp_info(page)
+            return t if "pass the filter" in t else ""
+
+        text = _wait(filled, what="grasps")
+        n = int(re.search(r"\((\d+) pass the filter\)", text)[1])
+        assert n == int(m[1]), (text, info)
+        assert "gt: success" in text and "est: success" not in text
+        _both_sizes(page, tmp_path, "first-view")
+    finally:
+        page.close()
+
+
+def test_view_toggles_legend_error_line_wireframe_and_camera(
+    demo_server, demo_data, browser, tmp_path
+):
+    """Item 3: the GT / EST labels and the labelled error line are in the scene; the GT toggle
+    hides the GT object, "GT drawn as" wireframe draws it so; a selection change keeps the
+    camera, "Frame the grasp" moves it."""
+    page = _open(browser, demo_server)
+    try:
+        _go_default(page, demo_data)
+        _wait(lambda: _node(page, "/error_line"), what="the error line")
+        for name in ("/error_label", "/object_gt/label", "/object_est/label"):  # HTML labels
+            _wait(
+                lambda name=name: page.evaluate(
+                    f"() => {name!r} in window.__viserMutable.nodeRefFromName"
+                ),
+                what=name,
+            )
+        # (viser draws labels on its 2D canvas, not as DOM text: the screenshots show them)
+        assert page.locator("[data-legend]").count() == 1
+        page.get_by_text("View", exact=True).first.click()
+        page.get_by_role("checkbox", name="GT object").click()
+        _wait(lambda: _node(page, "/object_gt", "o.visible") is False, what="GT hidden")
+        page.get_by_role("checkbox", name="GT object").click()
+        _wait(lambda: _node(page, "/object_gt", "o.visible") is True, what="GT shown")
+        _choose(page, "GT drawn as", "wireframe")
+        wire = "(() => { let w = false; o.traverse(c => { if (c.material && c.material.wireframe)"
+        wire += " w = true; }); return w; })()"
+        _wait(lambda: _node(page, "/object_gt", wire) is True, what="wireframe")
+        cam = "() => window.__viserMutable.camera.position.toArray()"
+        before = page.evaluate(cam)
+        page.get_by_role("button", name="next ▶").first.click()  # the next grasp
+        time.sleep(1.5)
+        assert np.allclose(page.evaluate(cam), before, atol=1e-6)  # the camera stayed
+        page.get_by_role("button", name="Frame the grasp").click()
+        _wait(lambda: not np.allclose(page.evaluate(cam), before, atol=1e-3), what="framing")
+        _both_sizes(page, tmp_path, "view")
+    finally:
+        page.close()
+
+
+def test_replay_quarter_speed_phase_marks_story_and_stale_outcome(
+    demo_server, demo_data, browser, tmp_path
+):
+    """Items 4 and 5: 0.25x by default; "Pause on first contact" stops the replay at the touch;
+    the timeline's phase strip lists the phases and "next phase" jumps; the panel states what
+    happened with numbers; a grasp change marks the outcome as the previous grasp's."""
+    sel = _default_selection(demo_data, gripper=GRIPPER)
+    grasp = next(
+        (g for g in range(40) if _direct(demo_data, sel.with_(grasp=g)).phase in ("lift", "hold")),
+        None,
+    )
+    assert grasp is not None, "no candidate reaches the lift among the first 40"
+    page = _open(browser, demo_server)
+    try:
+        _go_default(page, demo_data)
+        _set_number(page, "Grasp", grasp)
+        page.get_by_text(f"grasp {grasp} of", exact=False).first.wait_for(timeout=30_000)
+        assert page.get_by_role("combobox", name="Speed").input_value() == "0.25x"
+        page.get_by_role("checkbox", name="Pause on first contact").click()
+        page.get_by_role("button", name="Run trial").click()
+        assert _wait_outcome(page, 60) in ("success", "slipped")
+        phase = page.locator("[data-phase]").first
+
+        # paused at the first touch: the frame counter stops before the end
+        def paused() -> str:
+            a = phase.inner_text()
+            time.sleep(0.6)
+            return a if a == phase.inner_text() and "frame" in a else ""
+
+        at = _wait(paused, 60, "the pause at first contact")
+        k, n = map(int, re.search(r"frame (\d+)/(\d+)", at).groups())
+        assert k < n and phase.get_attribute("data-phase") in ("approach", "close"), at
+        marks = page.locator("[data-phase-marks]").first.get_attribute("data-phase-marks")
+        order = marks.split(",")
+        assert {"close", "lift"} <= set(order), marks
+        here = phase.get_attribute("data-phase")
+        page.get_by_role("button", name="next phase ▶").click()
+        want = order[order.index(here) + 1]
+        _wait(lambda: phase.get_attribute("data-phase") == want, what=f"phase {want}")
+        story = page.get_by_text("What happened", exact=False).first
+        story.wait_for(timeout=10_000)
+        body = page.locator("text=first touch").first.inner_text()
+        assert re.search(r"first touch: .+ at t = \d+\.\d\d s", body), body
+        assert page.get_by_text(re.compile(r"\d+\.\d mm")).count() > 0  # per-phase motion
+        _both_sizes(page, tmp_path, "replay")
+        page.get_by_role("button", name="next ▶").first.click()  # another grasp
+        stale = page.locator("[data-stale-outcome]").first
+        stale.wait_for(timeout=10_000)
+        assert stale.get_attribute("data-stale-outcome") in ("success", "slipped")
+        assert _outcome(page) == ""
+    finally:
+        page.close()
+
+
+def test_charts_open_expanded_and_answer_without_console_errors(demo_server, browser, tmp_path):
+    """Item 6, at both window sizes: the charts panel opens expanded with S_est against each
+    pose error (six panels, rho to 2 decimals) from every known row, and the page logs no
+    console error."""
+    for w, h in VIEWPORTS:
+        page = browser.new_page()
+        page.set_viewport_size({"width": w, "height": h})
+        errors: list[str] = []
+        page.on(
+            "console", lambda m, errors=errors: errors.append(m.text) if m.type == "error" else None
+        )
+        page.on("pageerror", lambda e, errors=errors: errors.append(str(e)))
+        page.goto(demo_server)
+        page.get_by_role("button", name="Run trial").wait_for(timeout=60_000)
+        try:
+            page.get_by_text("Charts", exact=True).first.click()
+            page.get_by_role("button", name="Open charts panel").click()
+            plots = page.locator(".js-plotly-plot")
+            _wait(lambda plots=plots: plots.count() >= 3, 60, "three charts")
+            titles = _wait(
+                lambda page=page: page.get_by_text(RHO).count(),
+                60,
+                "six rho titles",
+            )
+            assert titles >= 6
+            box = plots.first.bounding_box()
+            assert box is not None and box["width"] > 300 and box["height"] > 200  # expanded
+            worst = page.get_by_role("combobox", name="Worst cases")
+            assert worst.count() == 1
+            time.sleep(2)
+            _shoot(page, tmp_path / f"charts-{w}x{h}.png")
+            assert not errors, errors
+        finally:
+            page.close()
+
+
+def test_export_downloads_a_zip_that_plays_from_disk(demo_server, demo_data, browser, tmp_path):
+    """Item 7: Export replay sends a zip to the browser; its replay.html plays from disk
+    (file://, no server)."""
+    import zipfile
+
+    page = _open(browser, demo_server)
+    try:
+        _go_default(page, demo_data)
+        page.get_by_role("button", name="Run trial").click()
+        _wait_outcome(page, 60)
+        page.get_by_text("Export", exact=True).first.click()
+        with page.expect_download(timeout=60_000) as dl:
+            page.get_by_role("button", name="Export replay").click()
+        archive = tmp_path / dl.value.suggested_filename
+        dl.value.save_as(archive)
+    finally:
+        page.close()
+    with zipfile.ZipFile(archive) as z:
+        z.extractall(tmp_path / "unzipped")
+    (html_file,) = (tmp_path / "unzipped").glob("*/replay.html")
+    replay = browser.new_page()
+    replay.set_viewport_size({"width": 1024, "height": 700})
+    try:
+        replay.goto(html_file.as_uri())
+        replay.wait_for_function(
+            "() => window.__viserMutable && window.__viserMutable.nodeRefFromName['/object_gt']"
+            " && window.__viserMutable.nodePoseData['/gripper_est']",
+            timeout=60_000,
+        )
+        _shoot(replay, tmp_path / "export-from-disk.png")
+    finally:
+        replay.close()
+
+
+def test_a_tab_closing_mid_evaluation_logs_one_info_line(demo_server, demo_data, browser):
+    """Item 8: a page that closes while its selection's outcomes are computed in the
+    background stops that evaluation with one info line in the server log, no traceback."""
+    from app.panels.selection import image_label
+
+    page = _open(browser, demo_server)
+    start = len(SERVER_LOG)
+    found = False
+    try:
+        _choose(page, "Grasp filter", "gt success -> est fail")  # empty while computing
+        # a selection whose outcomes are unknown: the page starts computing them
+        for image in demo_data.images[-6:]:
+            _choose(page, "Image", image_label(*image))
+            for gripper in ("wsg_32", "ezgripper", "sawyer"):
+                _choose(page, "Gripper", gripper)
+                time.sleep(0.5)
+                if page.get_by_text("computed in the background", exact=False).count():
+                    found = True
+                    break
+            if found:
+                break
+        assert found, "every selection tried was already known"
+    finally:
+        page.close()
+    end = time.perf_counter() + 60
+    while time.perf_counter() < end and not any(
+        "nobody follows it any more" in x for x in SERVER_LOG[start:]
+    ):
+        time.sleep(0.2)
+    log = SERVER_LOG[start:]
+    assert any("INFO" in x and "nobody follows it any more" in x for x in log), log[-20:]
+    assert not any("Traceback" in x or "ERROR" in x for x in log), log[-40:]

@@ -678,7 +678,8 @@ def test_outcome_panel_explains_with_numbers_and_a_stale_outcome_is_marked(data,
         i = phases.index("close")
         j = next((k for k in range(i, len(phases)) if phases[k] != "close"), len(phases) - 1)
         moved = np.linalg.norm(job.frames[j].T_w2o[:3, 3] - job.frames[i].T_w2o[:3, 3]) * 1e3
-        assert f"| close | {i + 1}–{j + 1} | {moved:.1f} mm |" in story
+        last = j if phases[j] == "close" else j - 1  # the phase's own frames, as the strip
+        assert f"| close | {i + 1}–{last + 1} | {moved:.1f} mm |" in story
         s.select(grasp=(s.selection.grasp + 1) % len(s.resolved.grasps))
         content = s.trial_panel.outcome.content
         assert f'data-stale-outcome="{job.outcome.outcome}"' in content
@@ -763,6 +764,7 @@ def test_pages_open_on_grasps_that_hold_at_gt_and_fail_at_the_estimate(
         assert "Looking for grasps" in a.info.first_view.content
         b.select(inst=1)
         chosen = b.selection
+        a.client.camera = cam = _Camera()
         scout = first_view_scout(d, pool)
         scout.start().join(300)
         found = scout.found
@@ -773,6 +775,7 @@ def test_pages_open_on_grasps_that_hold_at_gt_and_fail_at_the_estimate(
         got = a.selection
         assert (got.image, got.inst, got.gripper, got.estimator, got.condition) == want
         _shows_the_effect(a)
+        np.testing.assert_allclose(cam.look_at, a.resolved.poses.T_w2o_gt[:3, 3])  # moved too
         assert "First view" in a.info.first_view.content
         assert f"{found.n_est_fail} of {found.n_gt_success}" in a.info.first_view.content
         assert b.selection == chosen

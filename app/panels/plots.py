@@ -170,20 +170,35 @@ class PlotsPanel:
     """
 
     def __init__(
-        self, gui: viser.GuiApi, *, on_pick: Callable[[tuple[int, int, int]], None]
+        self,
+        gui: viser.GuiApi,
+        *,
+        on_pick: Callable[[tuple[int, int, int]], None],
+        df: pd.DataFrame | None = None,
+        resolved: Resolved | None = None,
     ) -> None:
         self._on_pick = on_pick
         self._picks: dict[str, tuple[int, int, int]] = {}
         self._sig: dict[str, object] = {}
+        # the first figures are drawn before the plots are added: a placeholder replaced while
+        # plotly still lays it out makes plotly.js throw ("_redrawFromAutoMarginCount")
+        first = self._figures(df, resolved) if resolved is not None else {}
         self.panel = gui.add_panel()
         with self.panel.add_tab("Charts"):
             self.source = gui.add_markdown("")
             self.worst = gui.add_dropdown(
                 "Worst cases", (_PICK_NONE,), hint="the known instances with the lowest S_est"
             )
-            self.s_est = gui.add_plotly(_empty("S_est", "loading"), aspect=0.75)
-            self.outcomes = gui.add_plotly(_empty("Outcomes", "loading"), aspect=1.3)
-            self.s_gen = gui.add_plotly(_empty("S_gen", "loading"), aspect=1.3)
+            self.s_est = gui.add_plotly(
+                first.get("s_est", (None, _empty("S_est", "loading")))[1], aspect=0.75
+            )
+            self.outcomes = gui.add_plotly(
+                first.get("outcomes", (None, _empty("Outcomes", "loading")))[1], aspect=1.3
+            )
+            self.s_gen = gui.add_plotly(
+                first.get("s_gen", (None, _empty("S_gen", "loading")))[1], aspect=1.3
+            )
+        self._sig = {k: sig for k, (sig, _) in first.items()}
         try:  # placement is cosmetic: charts on the left, open (the user asked for them)
             self.panel.dock_left()
             self.panel.set_width(460)
@@ -228,29 +243,41 @@ class PlotsPanel:
         self._last = (df, r)
         self._redraw()
 
-    def _redraw(self) -> None:
-        if self._last is None:
-            return
-        df, r = self._last
-        if r.instance is None:
-            return
+    @staticmethod
+    def _charts(
+        df: pd.DataFrame | None, r: Resolved | None
+    ) -> dict[str, tuple[object, Callable[[], go.Figure]]]:
+        """``{chart: (signature, draw)}`` of the three charts for ``df`` and ``r``: a chart is
+        redrawn only when its signature changes (empty without an instance)."""
+        if r is None or r.instance is None:
+            return {}
         inst, s = r.instance, r.selection
         n = 0 if df is None else len(df)
         hl = (inst.scene_id, inst.im_id, inst.obj_id, inst.inst)
         condition = store_condition(s.condition)
-        sig = (n, hl, s.gripper, condition)
-        if self._sig.get("s_est") != sig:
-            self.s_est.figure = s_est_figure(
-                df, highlight=hl, gripper=s.gripper, condition=condition
-            )
-            self._sig["s_est"] = sig
-        sig2 = (n, inst.obj_id, s.gripper)
-        if self._sig.get("outcomes") != sig2:
-            self.outcomes.figure = outcome_breakdown_figure(
-                df, obj_id=inst.obj_id, gripper=s.gripper
-            )
-            self._sig["outcomes"] = sig2
-        sig3 = (n, inst.obj_id)
-        if self._sig.get("s_gen") != sig3:
-            self.s_gen.figure = s_gen_figure(df, obj_id=inst.obj_id)
-            self._sig["s_gen"] = sig3
+        return {
+            "s_est": (
+                (n, hl, s.gripper, condition),
+                lambda: s_est_figure(df, highlight=hl, gripper=s.gripper, condition=condition),
+            ),
+            "outcomes": (
+                (n, inst.obj_id, s.gripper),
+                lambda: outcome_breakdown_figure(df, obj_id=inst.obj_id, gripper=s.gripper),
+            ),
+            "s_gen": ((n, inst.obj_id), lambda: s_gen_figure(df, obj_id=inst.obj_id)),
+        }
+
+    def _figures(
+        self, df: pd.DataFrame | None, r: Resolved | None
+    ) -> dict[str, tuple[object, go.Figure]]:
+        return {k: (sig, draw()) for k, (sig, draw) in self._charts(df, r).items()}
+
+    def _redraw(self) -> None:
+        if self._last is None:
+            return
+        df, r = self._last
+        handles = {"s_est": self.s_est, "outcomes": self.outcomes, "s_gen": self.s_gen}
+        for name, (sig, draw) in self._charts(df, r).items():
+            if self._sig.get(name) != sig:
+                handles[name].figure = draw()
+                self._sig[name] = sig

@@ -96,7 +96,7 @@ class TrialPanel:
             )
             self.phase_marks = gui.add_html(phase_marks_html([], 0, 0))
             self.play_button = gui.add_button("Play / pause", disabled=True)
-            self.phase_step = gui.add_button_group("Phase", ("◀ previous", "next ▶"))
+            self.phase_step = gui.add_button_group("Phase", ("◀ previous phase", "next phase ▶"))
             self.speed = gui.add_dropdown("Speed", tuple(SPEEDS), initial_value="0.25x")
             self.loop = gui.add_checkbox("Loop", initial_value=False, hint="replay from the start")
             self.pause_on_contact = gui.add_checkbox(
