@@ -158,39 +158,45 @@ def time_to_filled_filter(root: Path, cache: Path) -> tuple[float, float, str]:
     return t - t0, t - t_connect, shown
 
 
-def simulating_grasps(server: InspectorServer, limit: int = 20) -> list[int]:
-    """Grasps of the default selection whose trial gets past the approach (simulated time > 0)."""
+LATENCY_GRIPPERS = ("robotiq_3f", "robotiq_2f_85", "franka")
+"""Grippers tried in order for a default-instance selection whose grasps simulate (the paper's
+unfiltered candidates of the narrow grippers all collide on the demo's first object)."""
+
+
+def simulating_grasps(server: InspectorServer, limit: int = 20) -> tuple[str, list[int]]:
+    """A gripper and grasps of the first image's first instance whose trial gets past the
+    approach (simulated time > 0)."""
     from app.state import Selection, resolve
     from graspbench_core.trial import run_trial
 
     d = server.data
     est = d.estimators[0]
-    sel = Selection(
-        image=d.images[0],
-        gripper=d.gripper_names()[0],
-        estimator=est,
-        condition=d.conditions(est)[0],
-    )
-    out = []
-    for g in range(d.n_candidates):
-        r = resolve(d, sel.with_(grasp=g))
-        res = run_trial(
-            d.gripper(sel.gripper),
-            d.gt_mesh(r.instance.obj_id),
-            r.poses.T_w2o_gt,
-            r.T_w2g_exec,
-            r.width_m,
-            settings=d.trial_settings(full_lift=True),  # what the page runs by default
+    for gripper in LATENCY_GRIPPERS:
+        sel = Selection(
+            image=d.images[0], gripper=gripper, estimator=est, condition=d.conditions(est)[0]
         )
-        if res.sim_time_s > 0:
-            out.append(g)
-        if len(out) >= limit:
-            break
-    return out or [0]
+        out = []
+        for g in range(d.n_candidates):
+            r = resolve(d, sel.with_(grasp=g))
+            res = run_trial(
+                d.gripper(sel.gripper),
+                d.gt_mesh(r.instance.obj_id),
+                r.poses.T_w2o_gt,
+                r.T_w2g_exec,
+                r.width_m,
+                settings=d.trial_settings(full_lift=True),  # what the page runs by default
+            )
+            if res.sim_time_s > 0:
+                out.append(g)
+            if len(out) >= limit:
+                break
+        if out:
+            return gripper, out
+    return LATENCY_GRIPPERS[0], [0]
 
 
 def run_clients(
-    server: InspectorServer, n_clients: int, grasps: list[int]
+    server: InspectorServer, n_clients: int, gripper: str, grasps: list[int]
 ) -> dict[str, list[float]]:
     browsers = [FakeBrowser(server.port) for _ in range(n_clients)]
     sessions = server.wait_for_sessions(n_clients, timeout_s=120)
@@ -200,7 +206,7 @@ def run_clients(
         for k in range(N_RUNS):
             marks = []
             for j, s in enumerate(sessions):  # a different grasp per client and run
-                s.select(grasp=grasps[(k * n_clients + j) % len(grasps)])
+                s.select(gripper=gripper, grasp=grasps[(k * n_clients + j) % len(grasps)])
             t_click = {}
             for s in sessions:
                 m = _instrument(s)
@@ -264,11 +270,11 @@ def main() -> None:
         options=SessionOptions(first_view=False, auto_evaluate=False),
     )
     server.prewarm(wait=True)
-    grasps = simulating_grasps(server)
-    print(f"grasps of the default selection that get past the approach: {grasps}")
+    gripper, grasps = simulating_grasps(server)
+    print(f"{gripper} grasps of the first instance that get past the approach: {grasps}")
     try:
         for n in (1, 5):
-            r = run_clients(server, n, grasps)
+            r = run_clients(server, n, gripper, grasps)
             first = [x for x in r["first_ms"] if np.isfinite(x)]
             print(
                 f"{n} client(s), {len(r['label_ms'])} trials: click → first frame median "
