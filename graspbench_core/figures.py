@@ -494,20 +494,7 @@ def s_est_scatter_figure(
         )
     if highlight is not None:
         mask = (ids == np.asarray(highlight)).all(axis=1)
-        fig.add_trace(
-            go.Scatter(
-                x=x[mask],
-                y=y[mask],
-                mode="markers",
-                marker={
-                    "size": 14,
-                    "color": "rgba(0,0,0,0)",
-                    "line": {"width": 2, "color": "black"},
-                },
-                name="selected instance",
-                hoverinfo="skip",
-            )
-        )
+        fig.add_trace(_selected_ring(x[mask], y[mask], hoverinfo="skip"))
     fig.update_layout(
         title=f"{title}: Spearman ρ = {rho:.2f} (n={int(keep.sum())})",
         xaxis_title=label,
@@ -516,6 +503,18 @@ def s_est_scatter_figure(
         height=380,
     )
     return fig
+
+
+def _selected_ring(x: np.ndarray, y: np.ndarray, **kwargs: object) -> go.Scatter:
+    """The black ring that marks the selected instance's points."""
+    return go.Scatter(
+        x=x,
+        y=y,
+        mode="markers",
+        marker={"size": 14, "color": "rgba(0,0,0,0)", "line": {"width": 2, "color": "black"}},
+        name="selected instance",
+        **kwargs,
+    )
 
 
 def s_est_error_grid_figure(
@@ -587,16 +586,9 @@ def s_est_error_grid_figure(
         if highlight is not None:
             mask = (ids == np.asarray(highlight)).all(axis=1)
             fig.add_trace(
-                go.Scatter(
-                    x=sub[m].to_numpy(dtype=float)[mask],
-                    y=sub["s_est"].to_numpy(dtype=float)[mask],
-                    mode="markers",
-                    marker={
-                        "size": 13,
-                        "color": "rgba(0,0,0,0)",
-                        "line": {"width": 2, "color": "black"},
-                    },
-                    name="selected instance",
+                _selected_ring(
+                    sub[m].to_numpy(dtype=float)[mask],
+                    sub["s_est"].to_numpy(dtype=float)[mask],
                     legendgroup="selected",
                     showlegend=k == 0,
                     hovertemplate=f"selected: {POSE_ERROR_LABELS[m]} %{{x:.2f}} → S_est "
