@@ -96,7 +96,12 @@ def trial_story(frames: Sequence[TrialFrame], result: Any) -> TrialStory:
 def story_markdown(story: TrialStory) -> str:
     """The outcome panel's "what happened" block."""
     lines = ["**What happened** (object at its true pose, world frame)", ""]
-    if story.first_touch is None:
+    if story.first_touch is None and story.penetration is not None:
+        lines.append(
+            f"- first touch: **{story.penetration[0]}**, in the approach check (the kinematic "
+            "sweep stopped there: no physics step ran)"
+        )
+    elif story.first_touch is None:
         lines.append("- nothing of the gripper touched the object")
     else:
         part, t_s, phase = story.first_touch

@@ -712,7 +712,7 @@ class _Run:
             g.set_tcp_pose(_translate_along(T_w2g, 2, float(d)))
             depth, link = self.deepest_penetration()
             if depth > s.penetration_depth_m:
-                g.set_tcp_pose(T_w2g)
+                # the gripper stays where it penetrates: a replay ends on the collision
                 where = f"{-d * 1000:.0f} mm before the target" if d < 0 else "at the target"
                 raise self.collision(depth, link, where)
         near = pb.getClosestPoints(g.body, w.object, s.far_from_object_m, physicsClientId=self.c)

@@ -555,6 +555,7 @@ def test_replay_quarter_speed_phase_marks_story_and_stale_outcome(
         at = _wait(paused, 60, "the pause at first contact")
         k, n = map(int, re.search(r"frame (\d+)/(\d+)", at).groups())
         assert k < n and phase.get_attribute("data-phase") in ("approach", "close"), at
+        assert _node(page, "/contacts", "o.visible") is True  # the touch, in orange
         marks = page.locator("[data-phase-marks]").first.get_attribute("data-phase-marks")
         order = marks.split(",")
         assert {"close", "lift"} <= set(order), marks
@@ -573,6 +574,40 @@ def test_replay_quarter_speed_phase_marks_story_and_stale_outcome(
         stale.wait_for(timeout=10_000)
         assert stale.get_attribute("data-stale-outcome") in ("success", "slipped")
         assert _outcome(page) == ""
+        # a collision (the Franka's unfiltered candidates on this pitcher base): the part and
+        # depth in the panel, the deepest point in magenta in the view
+        _choose(page, "Gripper", "franka")
+        page.get_by_role("button", name="Run trial").click()
+        assert _wait_outcome(page, 60) == "collision"
+        page.get_by_text(re.compile(r"penetrating: .+, \d+\.\d mm deep")).first.wait_for(
+            timeout=10_000
+        )
+        _wait(lambda: _node(page, "/penetration"), what="the penetration mark")
+        _shoot(page, tmp_path / "collision-1024x700.png")
+    finally:
+        page.close()
+
+
+def test_overlay_turns_gt_translucent_with_a_colour_bar_in_the_view(
+    demo_server, demo_data, browser, tmp_path
+):
+    """Items 3 and 4: a reconstruction overlay shows with its colour bar beside the object and
+    the GT object turns translucent by itself (a shrunk reconstruction stays visible)."""
+    page = _open(browser, demo_server)
+    try:
+        _go_default(page, demo_data)
+        page.get_by_text("Reconstruction overlay", exact=True).first.click()
+        method = sorted(demo_data.recon_dirs)[0]
+        _choose(page, "Overlay", method)
+        _wait(lambda: _node(page, "/recon_overlay"), 60, "the overlay")
+        _wait(lambda: _node(page, "/overlay_colorbar"), what="the colour bar")
+        for name in ("/overlay_colorbar_low", "/overlay_colorbar_high"):
+            assert page.evaluate(f"() => {name!r} in window.__viserMutable.nodeRefFromName")
+        opaque = "(() => { let t = 1; o.traverse(c => { if (c.material && c.material.opacity"
+        opaque += " !== undefined) t = Math.min(t, c.material.opacity); }); return t; })()"
+        _wait(lambda: (_node(page, "/object_gt", opaque) or 1) < 0.5, what="a translucent GT")
+        page.get_by_text("distance to GT: median", exact=False).first.wait_for(timeout=10_000)
+        _both_sizes(page, tmp_path, "overlay")
     finally:
         page.close()
 

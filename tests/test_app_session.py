@@ -700,6 +700,11 @@ def test_outcome_panel_explains_with_numbers_and_a_stale_outcome_is_marked(data,
         )
         assert pen[0] in job.outcome.reason  # the reason names the same part
         np.testing.assert_allclose(s.view._nodes["penetration"].position, pen[1], atol=1e-6)
+        if "before the target" in job.outcome.reason:  # the replay ends where it collided
+            end = np.asarray(job.frames[-1].T_w2g)[:3, 3]
+            assert np.linalg.norm(end - s.resolved.T_w2g_exec[:3, 3]) > 1e-3
+        if not any(f.contacts for f in job.frames):
+            assert "in the approach check" in s.trial_panel.story.content
     finally:
         s.close()
         s.client.server.stop()
