@@ -8,8 +8,15 @@
    no runner at all (on this 2-vCPU machine two busy processes slow each other by ~15-35 %).
 3. Time to build every figure from 1 million synthetic rows (in memory; ``benchmarks/figures.py``
    also times the store read). Target < 10 s.
+4. ``--share-gt``: issue 15's shared gt stage instead. The same experiment with four estimators
+   (the real GDRNPP and ZS6D results, each also read a second time under another name: the gt
+   stage's work does not depend on what the estimates are) is run with the sharing off and on,
+   alternating (``--repeats`` pairs, 2 workers), from the same sampled candidates; prints the
+   evaluation stage's trials stored per second of wall time in each and their ratio
+   (target >= 2x), and checks that both stores hold the same rows (wall times apart).
 
-Run: ``.venv/bin/python benchmarks/runner.py [--candidates 100] [--objects 2 14]``.
+Run: ``.venv/bin/python benchmarks/runner.py [--candidates 100] [--objects 2 14]``;
+``.venv/bin/python benchmarks/runner.py --share-gt [--candidates 30] [--objects 2 6 14]``.
 The machine has 2 cores: run nothing else meanwhile, or the 2-worker figure is meaningless.
 """
 
@@ -32,8 +39,28 @@ from graspbench_core.store import ResultsStore
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 
-def _config(folder: Path, objects: list[int], grippers: list[str], n: int) -> Path:
+SHARED_ESTIMATORS = (
+    ("gdrnppso", "gdrnppso_ycbv-test.csv"),
+    ("zs6d", "zs6d_ycbv-test.csv"),
+    ("gdrnppso_b", "gdrnppso_ycbv-test.csv"),
+    ("zs6d_b", "zs6d_ycbv-test.csv"),
+)
+"""Four estimators for ``--share-gt``: the two real result files, each under two names."""
+
+
+def _config(
+    folder: Path,
+    objects: list[int],
+    grippers: list[str],
+    n: int,
+    estimators: tuple[tuple[str, str], ...] = (("gdrnppso", "gdrnppso_ycbv-test.csv"),),
+) -> Path:
     ycbv = DATA / "ycbv"
+    est = "".join(
+        f'[[estimators]]\nname = "{name}"\nmesh = "gt"\n'
+        f'results = "{DATA / "pose_results" / file}"\n\n'
+        for name, file in estimators
+    )
     cfg = folder / "bench.toml"
     cfg.write_text(
         f"""
@@ -49,11 +76,7 @@ split = "test"
 [mesh_sources]
 gt = "{ycbv / "models"}"
 
-[[estimators]]
-name = "gdrnppso"
-mesh = "gt"
-results = "{DATA / "pose_results" / "gdrnppso_ycbv-test.csv"}"
-
+{est}
 [sampling]
 n_candidates = {n}
 seed = 0
@@ -65,16 +88,31 @@ store = "{folder / "store"}"
     return cfg
 
 
-def _run(objects: list[int], grippers: list[str], n: int, workers: int, warm: Path | None):
+def _run(
+    objects: list[int],
+    grippers: list[str],
+    n: int,
+    workers: int,
+    warm: Path | None,
+    *,
+    estimators: tuple[tuple[str, str], ...] = (("gdrnppso", "gdrnppso_ycbv-test.csv"),),
+    share_gt: bool = True,
+    keep: Path | None = None,
+):
+    """One run in a fresh store; ``keep``: copy its rows (without wall times) to this file."""
     folder = Path(tempfile.mkdtemp(prefix=f"gb-runner-{workers}-"))
     try:
-        cfg = load_config(_config(folder, objects, grippers, n))
+        cfg = load_config(_config(folder, objects, grippers, n, estimators))
         if warm is not None:  # same candidate sets: copy the sampled grasps, not the results
             ResultsStore.open(
                 cfg.store, config_hash=config_hash(cfg), settings=cfg.results_changing_settings()
             )
             shutil.copytree(warm, cfg.store / "grasps")
-        summary = run_experiment(cfg, executor="process", workers=workers)
+        summary = run_experiment(cfg, executor="process", workers=workers, share_gt=share_gt)
+        if keep is not None:
+            rows = ResultsStore.open(cfg.store, read_only=True).read(categorical=False)
+            rows = rows.drop(columns=["wall_time_s"]).sort_values(["task_id", "stage", "grasp_id"])
+            rows.reset_index(drop=True).to_parquet(keep)
         grasps = folder / "grasps-copy"
         shutil.copytree(cfg.store / "grasps", grasps)
         return summary, grasps
@@ -122,14 +160,77 @@ def machine_scaling(grasps: Path) -> tuple[float, float, float]:
     return solo, pair, 2 * solo / pair
 
 
+def share_gt_benchmark(objects: list[int], grippers: list[str], n: int, repeats: int) -> None:
+    """Issue 15, item 1: the evaluation stage with the shared gt stage off and on (A/B)."""
+    import pandas as pd
+
+    run = dict(estimators=SHARED_ESTIMATORS)
+    _, grasps = _run(objects, grippers, n, 2, None, **run)  # samples the candidates, V-HACD
+    rates: dict[bool, list[float]] = {False: [], True: []}
+    walls: dict[bool, list[float]] = {False: [], True: []}
+    counts: dict[bool, tuple[int, int]] = {}
+    trial_s: dict[bool, list[float]] = {False: [], True: []}
+    with tempfile.TemporaryDirectory(prefix="gb-share-") as tmp:
+        for k in range(repeats):
+            for share in (False, True):
+                keep = Path(tmp) / f"rows-{share}.parquet" if k == 0 else None
+                s, _ = _run(objects, grippers, n, 2, grasps, share_gt=share, keep=keep, **run)
+                assert not s.tasks_failed, s.tasks_failed
+                stored, wall = s.stage_trials_stored.get("eval", 0), s.stage_wall_s["eval"]
+                rates[share].append(stored / wall)
+                walls[share].append(wall)
+                counts[share] = (s.trials, s.trials_stored)
+                trial_s[share].append(s.trial_wall_s)
+                print(
+                    f"  repeat {k + 1} sharing {'on ' if share else 'off'}: evaluation "
+                    f"{stored} trials stored in {wall:6.1f} s = {stored / wall:6.2f} trials/s "
+                    f"(whole run: {s.trials} trials simulated, {s.trials_stored} stored, "
+                    f"{s.wall_s:.1f} s)",
+                    flush=True,
+                )
+        same = pd.read_parquet(Path(tmp) / "rows-False.parquet").equals(
+            pd.read_parquet(Path(tmp) / "rows-True.parquet")
+        )
+    off, on = sum(rates[False]) / repeats, sum(rates[True]) / repeats
+    ratios = [b / a for a, b in zip(rates[False], rates[True], strict=True)]
+    print(
+        f"task set: objects {objects} x grippers {grippers}, {n} candidates, gt->gt with "
+        f"{len(SHARED_ESTIMATORS)} estimators ({', '.join(e for e, _ in SHARED_ESTIMATORS)}), "
+        "2 workers"
+    )
+    print(
+        f"evaluation trials stored per second: sharing off {off:.2f}, on {on:.2f}; ratio "
+        f"{on / off:.2f}x (per pair {', '.join(f'{r:.2f}x' for r in ratios)}; target >= 2x: "
+        f"{'PASS' if on / off >= 2 else 'FAIL'})"
+    )
+    print(
+        f"trials simulated (whole run): off {counts[False][0]}, on {counts[True][0]}; "
+        f"stored: off {counts[False][1]}, on {counts[True][1]}; rows identical apart from "
+        f"wall times: {'yes' if same else 'NO'}"
+    )
+    t_off, t_on = sum(trial_s[False]) / repeats, sum(trial_s[True]) / repeats
+    print(
+        f"the trials' own wall times summed (whole run, library included): off {t_off:.1f} s, "
+        f"on {t_on:.1f} s ({t_off / t_on:.2f}x less physics; less sensitive to a busy machine)"
+    )
+
+
 def main() -> None:
     """Run the same task set with 1 and 2 workers, then time the figures on 1M rows."""
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--candidates", type=int, default=100)
-    parser.add_argument("--objects", type=int, nargs="+", default=[2, 14])
+    parser.add_argument("--candidates", type=int, default=None)
+    parser.add_argument("--objects", type=int, nargs="+", default=None)
     parser.add_argument("--grippers", nargs="+", default=["franka", "robotiq_2f_85"])
+    parser.add_argument("--share-gt", action="store_true", help="item 4 of the docstring only")
+    parser.add_argument("--repeats", type=int, default=1, help="--share-gt: off/on pairs")
     args = parser.parse_args()
     logging.disable(logging.WARNING)
+    if args.share_gt:
+        objects = args.objects or [2, 6, 14]
+        share_gt_benchmark(objects, args.grippers, args.candidates or 30, args.repeats)
+        return
+    args.objects = args.objects or [2, 14]
+    args.candidates = args.candidates or 100
 
     # Warm-up run: samples the candidate sets and builds the V-HACD cache, so both timed runs
     # do the same work (trials + runner machinery).

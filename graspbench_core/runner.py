@@ -24,13 +24,14 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import dataclasses
 import functools
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
@@ -157,8 +158,16 @@ class RunSummary:
     tasks_skipped: dict[str, int] = field(default_factory=dict)
     tasks_failed: dict[str, list[str]] = field(default_factory=dict)
     trials: int = 0
+    """Trials simulated by this run."""
+    trials_stored: int = 0
+    """Trial rows stored by this run (a shared gt run is stored once per evaluation task that
+    uses it; ``missed`` rows are not trials)."""
     trial_wall_s: float = 0.0
     wall_s: float = 0.0
+    stage_wall_s: dict[str, float] = field(default_factory=dict)
+    """Wall time of each stage (``library``, ``eval``: its shared gt runs included)."""
+    stage_trials_stored: dict[str, int] = field(default_factory=dict)
+    """:attr:`trials_stored` per stage."""
     missed_instances: int = 0
     """(evaluation, GT instance) pairs without an estimate: no trials."""
     blocked: int = 0
@@ -167,7 +176,13 @@ class RunSummary:
 
     @property
     def trials_per_s(self) -> float:
+        """Trials simulated per second of wall time."""
         return self.trials / self.wall_s if self.wall_s > 0 else 0.0
+
+    @property
+    def trials_stored_per_s(self) -> float:
+        """Trial rows stored per second of wall time (issue 15's evaluation throughput)."""
+        return self.trials_stored / self.wall_s if self.wall_s > 0 else 0.0
 
 
 # ------------------------------------------------------------------------------- worker side
@@ -287,13 +302,23 @@ def sample_task_grasps(task: LibraryTask) -> int:
     return len(_grasps(task, _mesh(task.mesh_path)))
 
 
-def execute_task(task: LibraryTask | EvalTask, ids: tuple[int, ...] | None = None) -> TaskOutput:
+EvalStep = Literal["all", "gt", "est"]
+"""Which trials of an evaluation task a part runs: ``all`` (the gt trials of its library ids,
+then the est trials of those that succeeded), ``gt`` only, or ``est`` only (its ids are then
+``G_gt`` grasps, found by a shared gt run)."""
+
+
+def execute_task(
+    task: LibraryTask | EvalTask, ids: tuple[int, ...] | None = None, *, step: EvalStep = "all"
+) -> TaskOutput:
     """Run one task (or the part ``ids`` of it) in a worker and return its rows.
 
     ``ids`` are candidate ids for a library task and library grasp ids (a subset of
     ``task.grasp_ids``) for an evaluation task; by default the whole task. Every trial is
     independent of the others, so the parts of a task give exactly the rows of the whole.
-    The store is written by the runner, never by a worker.
+    ``step`` (evaluation tasks): see :data:`EvalStep`; with ``"est"``, ``ids`` are the ``G_gt``
+    grasps to execute at the estimate (required). The store is written by the runner, never by
+    a worker.
     """
     from .stages import run_trials
 
@@ -311,28 +336,68 @@ def execute_task(task: LibraryTask | EvalTask, ids: tuple[int, ...] | None = Non
         results = run_trials(plan, spec, meshes, settings)
         rows = [trial_row(ctx, t, r) for t, r in zip(plan, results, strict=True)]
     else:
+        if step == "est" and ids is None:
+            raise ValueError("execute_task(step='est'): the G_gt grasp ids are required")
         meshes = {"gt": _mesh(task.physical_mesh_path)}
         grasps = _grasps(task)
         T_w2c = np.asarray(task.T_w2c).reshape(4, 4)
         T_w2o_gt = T_w2c @ np.asarray(task.T_c2o_gt).reshape(4, 4)
         T_w2o_est = T_w2c @ np.asarray(task.T_c2o_est).reshape(4, 4) if task.detected else None
-        gt_plan = gt_trials(grasps, task.grasp_ids if ids is None else ids, T_w2o_gt)
-        gt_results = run_trials(gt_plan, spec, meshes, settings)
-        G_gt = library_successes(
-            {t.grasp_id: r.outcome for t, r in zip(gt_plan, gt_results, strict=True)}
-        )
-        est_plan = est_trials(grasps, G_gt, T_w2o_gt, T_w2o_est)
-        est_results = run_trials(est_plan, spec, meshes, settings)
-        results = [*gt_results, *est_results]
-        plan = [*gt_plan, *est_plan]
+        plan, results = [], []
+        if step == "est":
+            G_gt = list(ids or ())
+        else:
+            gt_plan = gt_trials(grasps, task.grasp_ids if ids is None else ids, T_w2o_gt)
+            gt_results = run_trials(gt_plan, spec, meshes, settings)
+            G_gt = library_successes(
+                {t.grasp_id: r.outcome for t, r in zip(gt_plan, gt_results, strict=True)}
+            )
+            plan, results = list(gt_plan), list(gt_results)
+        if step != "gt":
+            est_plan = est_trials(grasps, G_gt, T_w2o_gt, T_w2o_est)
+            results += run_trials(est_plan, spec, meshes, settings)
+            plan += est_plan
         rows = [trial_row(ctx, t, r) for t, r in zip(plan, results, strict=True)]
-        if T_w2o_est is None:
+        if T_w2o_est is None and step != "gt":
             rows += [missed_row(ctx, i, float(grasps.width_m[i])) for i in G_gt]
     return TaskOutput(
         rows=pd.DataFrame(rows) if rows else empty_rows(),
         n_trials=len(results),
         trial_wall_s=float(sum(r.wall_time_s for r in results)),
     )
+
+
+def gt_share_key(task: EvalTask) -> EvalTask:
+    """What the gt run of an evaluation task depends on: the task without its estimate.
+
+    The outcome of a library grasp at the instance's true pose depends on the instance, the
+    gripper, the planning mesh's library and the trial settings, not on the estimator or the
+    condition (``gt->gt`` and ``gt->recon`` share the GT library): evaluation tasks with the same
+    key share one gt run (PROTOCOL.md: "run it once per (instance, gripper, library) and share
+    it").
+    """
+    return dataclasses.replace(
+        task,
+        task_id="",
+        condition="",
+        estimator="",
+        est_mesh="",
+        T_c2o_est=(),
+        pose_errors=(),
+        detected=True,
+    )
+
+
+def restamp_rows(rows: pd.DataFrame, task: EvalTask) -> pd.DataFrame:
+    """``rows`` (trial rows of another task with the same :func:`gt_share_key`) as ``task``'s
+    own: every column the task's :class:`~graspbench_core.protocol.RowContext` sets is replaced
+    by ``task``'s value (task id, condition, estimator, estimate mesh, pose errors, detected)."""
+    spec = _gripper(task.gripper, task.grippers_dir)
+    ctx = _row_context(task, spec, _settings(task.trial_overrides))
+    out = rows.copy()
+    for name, value in ctx.columns().items():
+        out[name] = value
+    return out
 
 
 # ------------------------------------------------------------------------------- planning
@@ -553,10 +618,11 @@ class TaskPart:
 
     task: LibraryTask | EvalTask
     ids: tuple[int, ...]
+    step: EvalStep = "all"
 
 
 def _execute_part(part: TaskPart) -> TaskOutput:
-    return execute_task(part.task, part.ids)
+    return execute_task(part.task, part.ids, step=part.step)
 
 
 def _warm_worker(grippers: tuple[tuple[str, str | None], ...]) -> None:
@@ -611,86 +677,187 @@ def _sample_missing(
     return sizes
 
 
-def _run_stage(
-    stage: str,
-    tasks: list,
-    store: ResultsStore,
-    summary: RunSummary,
-    *,
-    executor: ExecutorName,
-    workers: int | None,
-    address: str | None,
-    temp_dir: Path | None,
-    progress: Callable[[ProgressEvent], None] | None,
-    t_start: float,
-    chunk_trials: int,
-) -> None:
-    done = store.done_tasks()
+@dataclass
+class _StageRun:
+    """What every stage of one run shares: the store, the summary, the executor, the progress."""
+
+    store: ResultsStore
+    summary: RunSummary
+    executor: ExecutorName
+    workers: int | None
+    address: str | None
+    temp_dir: Path | None
+    progress: Callable[[ProgressEvent], None] | None
+    t_start: float
+    chunk_trials: int
+
+    @property
+    def run(self) -> dict[str, Any]:
+        return dict(
+            executor=self.executor, workers=self.workers, address=self.address,
+            temp_dir=self.temp_dir,
+        )  # fmt: skip
+
+    def gather(
+        self, stage: str, groups: dict[Any, list[TaskPart]]
+    ) -> Iterator[tuple[Any, list[TaskOutput] | None, str | None]]:
+        """Run every part of ``groups`` (group key -> its parts) and yield
+        ``(key, outputs in part order, None)`` when all parts of a group are back, or
+        ``(key, None, error)`` once when one of them failed. Reports progress per group."""
+        order = {id(p): k for parts in groups.values() for k, p in enumerate(parts)}
+        key_of = {id(p): key for key, parts in groups.items() for p in parts}
+        remaining = {key: len(parts) for key, parts in groups.items()}
+        pending: dict[Any, list[tuple[int, TaskOutput]]] = {}
+        failed: set[Any] = set()
+        finished = 0
+        in_flight = 0  # trials of groups not complete yet (for the progress)
+        parts = [p for ps in groups.values() for p in ps]
+        for outcome in run_tasks(_execute_part, parts, **self.run):
+            part: TaskPart = outcome.item  # the item given (every executor returns it)
+            key, rank = key_of[id(part)], order[id(part)]
+            remaining[key] -= 1
+            if key in failed:
+                pass
+            elif outcome.error is not None:
+                failed.add(key)
+                in_flight -= sum(o.n_trials for _, o in pending.pop(key, []))
+                yield key, None, outcome.error
+            else:
+                pending.setdefault(key, []).append((rank, outcome.result))
+                in_flight += outcome.result.n_trials
+            if remaining[key] == 0:
+                finished += 1
+                if key not in failed:
+                    outs = [o for _, o in sorted(pending.pop(key), key=lambda x: x[0])]
+                    in_flight -= sum(o.n_trials for o in outs)
+                    yield key, outs, None
+            if self.progress is not None:
+                self.progress(
+                    ProgressEvent(
+                        stage,
+                        finished,
+                        len(groups),
+                        self.summary.trials + in_flight,
+                        time.perf_counter() - self.t_start,
+                    )
+                )
+
+    def fail(self, stage: str, task_id: str, error: str) -> None:
+        self.store.record_failure(task_id, error.strip().splitlines()[-1], detail=error)
+        self.summary.tasks_failed.setdefault(stage, []).append(task_id)
+
+    def count_trials(self, outs: list[TaskOutput]) -> None:
+        self.summary.trials += sum(o.n_trials for o in outs)
+        self.summary.trial_wall_s += sum(o.trial_wall_s for o in outs)
+
+    def write(self, stage: str, task_id: str, rows: pd.DataFrame) -> None:
+        self.store.write_task(task_id, rows, if_exists="skip")
+        self.summary.tasks_run[stage] += 1
+        n = int((rows["outcome"] != "missed").sum())
+        self.summary.trials_stored += n
+        stored = self.summary.stage_trials_stored
+        stored[stage] = stored.get(stage, 0) + n
+        for k, v in rows["outcome"].value_counts().items():
+            self.summary.outcomes[str(k)] = self.summary.outcomes.get(str(k), 0) + int(v)
+
+
+def _run_stage(stage: str, tasks: list, ctx: _StageRun) -> None:
+    """Run the tasks of ``stage`` the store does not hold, each split into parts."""
+    t_stage = time.perf_counter()
+    done = ctx.store.done_tasks()
     todo = [t for t in tasks if t.task_id not in done]
-    summary.tasks_skipped[stage] = len(tasks) - len(todo)
-    summary.tasks_run.setdefault(stage, 0)
+    ctx.summary.tasks_skipped[stage] = len(tasks) - len(todo)
+    ctx.summary.tasks_run.setdefault(stage, 0)
     log.info("%s: %d tasks (%d already done)", stage, len(tasks), len(tasks) - len(todo))
-    run = dict(executor=executor, workers=workers, address=address, temp_dir=temp_dir)
-    sizes = _sample_missing(todo, store, summary, **run) if stage == "library" else {}
+    sizes = _sample_missing(todo, ctx.store, ctx.summary, **ctx.run) if stage == "library" else {}
     if stage == "library":
         todo = [t for t in todo if t.task_id in sizes]
-    parts = [p for t in todo for p in _parts(t, sizes.get(t.task_id, 0), chunk_trials)]
-    remaining = {t.task_id: 0 for t in todo}
-    for p in parts:
-        remaining[p.task.task_id] += 1
-    pending: dict[str, list[tuple[tuple[int, ...], TaskOutput]]] = {}
-    failed: set[str] = set()
-    finished = 0
-    trials_in_flight = 0  # trials of parts whose task is not complete yet (for the progress)
-    t_stage = time.perf_counter()
-    trial_s_before = summary.trial_wall_s
-    for outcome in run_tasks(_execute_part, parts, **run):
-        part: TaskPart = outcome.item
-        task = part.task
-        remaining[task.task_id] -= 1
-        if task.task_id in failed:
-            pass
-        elif outcome.error is not None:
-            failed.add(task.task_id)
-            trials_in_flight -= sum(o.n_trials for _, o in pending.pop(task.task_id, []))
-            store.record_failure(
-                task.task_id, outcome.error.strip().splitlines()[-1], detail=outcome.error
-            )
-            summary.tasks_failed.setdefault(stage, []).append(task.task_id)
-        else:
-            pending.setdefault(task.task_id, []).append((part.ids, outcome.result))
-            trials_in_flight += outcome.result.n_trials
-        if remaining[task.task_id] == 0:
-            finished += 1
-            if task.task_id not in failed:
-                outs = [o for _, o in sorted(pending.pop(task.task_id), key=lambda x: x[0])]
-                rows = pd.concat([o.rows for o in outs], ignore_index=True)
-                store.write_task(task.task_id, rows, if_exists="skip")
-                n_trials = sum(o.n_trials for o in outs)
-                trials_in_flight -= n_trials
-                summary.tasks_run[stage] += 1
-                summary.trials += n_trials
-                summary.trial_wall_s += sum(o.trial_wall_s for o in outs)
-                for k, v in rows["outcome"].value_counts().items():
-                    summary.outcomes[str(k)] = summary.outcomes.get(str(k), 0) + int(v)
-        if progress is not None:
-            progress(
-                ProgressEvent(
-                    stage,
-                    finished,
-                    len(todo),
-                    summary.trials + trials_in_flight,
-                    time.perf_counter() - t_start,
-                )
-            )
+    groups = {t.task_id: _parts(t, sizes.get(t.task_id, 0), ctx.chunk_trials) for t in todo}
+    trial_s_before = ctx.summary.trial_wall_s
+    for task_id, outs, error in ctx.gather(stage, groups):
+        if outs is None:
+            ctx.fail(stage, task_id, error or "")
+            continue
+        ctx.count_trials(outs)
+        ctx.write(stage, task_id, pd.concat([o.rows for o in outs], ignore_index=True))
+    ctx.summary.stage_wall_s[stage] = time.perf_counter() - t_stage
     log.info(
         "%s: %d tasks in %d parts done in %.1f s (trials %.1f s)",
         stage,
-        finished,
-        len(parts),
+        len(todo),
+        sum(len(g) for g in groups.values()),
         time.perf_counter() - t_stage,
-        summary.trial_wall_s - trial_s_before,
+        ctx.summary.trial_wall_s - trial_s_before,
     )
+
+
+def _run_eval_shared(tasks: list[EvalTask], ctx: _StageRun) -> None:
+    """The evaluation stage with one gt run per :func:`gt_share_key`.
+
+    First every key that a task still to do needs is run at the true pose once (``stage="gt"``
+    parts; a key whose gt rows a finished task already holds is read from the store instead),
+    then each task's ``G_gt`` at its estimate. Each task is stored with its own copy of the
+    shared gt rows (:func:`restamp_rows`), so the rows are those of an unshared run (apart from
+    the copied wall times).
+    """
+    stage = "eval"
+    t_stage = time.perf_counter()
+    done = ctx.store.done_tasks()
+    todo = [t for t in tasks if t.task_id not in done]
+    ctx.summary.tasks_skipped[stage] = len(tasks) - len(todo)
+    ctx.summary.tasks_run.setdefault(stage, 0)
+    keys = {gt_share_key(t): t for t in todo}  # one representative task per key
+    donors = {gt_share_key(t): t.task_id for t in tasks if t.task_id in done}
+    gt_rows: dict[EvalTask, pd.DataFrame] = {}
+    reuse = {k: donors[k] for k in keys if k in donors}
+    if reuse:
+        stored = ctx.store.read(
+            where={"task_id": sorted(set(reuse.values())), "stage": "gt"}, categorical=False
+        )
+        by_task = dict(iter(stored.groupby("task_id", sort=False)))
+        for k, tid in reuse.items():
+            gt_rows[k] = by_task.get(tid, empty_rows()).reset_index(drop=True)
+    log.info(
+        "%s: %d tasks (%d already done); %d shared gt runs (%d read from the store)",
+        stage, len(tasks), len(tasks) - len(todo), len(keys), len(reuse),
+    )  # fmt: skip
+    size = max(1, ctx.chunk_trials)
+    gt_groups = {
+        k: [TaskPart(rep, g, "gt") for g in _split(rep.grasp_ids, size)]
+        for k, rep in keys.items()
+        if k not in gt_rows
+    }
+    failed_keys: dict[EvalTask, str] = {}
+    for k, outs, error in ctx.gather("gt", gt_groups):
+        if outs is None:
+            failed_keys[k] = error or ""
+            continue
+        ctx.count_trials(outs)
+        gt_rows[k] = pd.concat([o.rows for o in outs], ignore_index=True)
+    est_groups: dict[str, list[TaskPart]] = {}
+    by_id: dict[str, EvalTask] = {}
+    for t in todo:
+        k = gt_share_key(t)
+        if k in failed_keys:
+            ctx.fail(stage, t.task_id, failed_keys[k])
+            continue
+        rows = gt_rows[k]
+        G_gt = tuple(sorted(int(i) for i in rows.loc[rows["outcome"] == "success", "grasp_id"]))
+        by_id[t.task_id] = t
+        est_groups[t.task_id] = [TaskPart(t, g, "est") for g in _split(G_gt, size)]
+    for task_id, outs, error in ctx.gather(stage, est_groups):
+        if outs is None:
+            ctx.fail(stage, task_id, error or "")
+            continue
+        ctx.count_trials(outs)
+        task = by_id[task_id]
+        shared = restamp_rows(gt_rows[gt_share_key(task)], task)
+        ctx.write(stage, task_id, pd.concat([shared, *(o.rows for o in outs)], ignore_index=True))
+    ctx.summary.stage_wall_s[stage] = time.perf_counter() - t_stage
+    log.info(
+        "%s: %d tasks, %d shared gt runs done in %.1f s",
+        stage, len(todo), len(gt_groups), time.perf_counter() - t_stage,
+    )  # fmt: skip
 
 
 def run_experiment(
@@ -703,6 +870,7 @@ def run_experiment(
     progress: Callable[[ProgressEvent], None] | None = None,
     ray_temp_dir: Path | None = None,
     chunk_trials: int = DEFAULT_CHUNK_TRIALS,
+    share_gt: bool = True,
 ) -> RunSummary:
     """Plan and run every task of ``cfg`` that the store does not hold yet.
 
@@ -711,6 +879,9 @@ def run_experiment(
     (:class:`~graspbench_core.store.StoreInUseError`), or when a file the config names is
     missing.
     Tasks are run in parts of about ``chunk_trials`` trials (the stored rows do not depend on it).
+    ``share_gt`` runs the gt trials of an (instance, gripper, library) once for every estimator
+    and condition that needs them (:func:`gt_share_key`); ``False`` runs them in each evaluation
+    task, as before (the same rows, apart from wall times: for comparisons).
     """
     if chunk_trials < 1:
         raise ValueError(f"chunk_trials: expected a positive number, got {chunk_trials}")
@@ -731,7 +902,9 @@ def run_experiment(
     else:  # serial, or Ray for a complete store (started by a stage only if it has work)
         session = contextlib.nullcontext()
     summary = RunSummary()
-    common = dict(
+    ctx = _StageRun(
+        store=store,
+        summary=summary,
         executor=executor,
         workers=workers,
         address=address,
@@ -760,7 +933,7 @@ def run_experiment(
         log.info(
             "planned %d library tasks in %.1f s", len(lib_tasks), time.perf_counter() - t_start
         )
-        _run_stage("library", lib_tasks, store, summary, **common)
+        _run_stage("library", lib_tasks, ctx)
         t_plan = time.perf_counter()
         eval_tasks, summary.missed_instances = plan_eval_tasks(
             cfg, dataset, _library_successes(store), matched=matched.result()
@@ -778,9 +951,11 @@ def run_experiment(
         summary.blocked = len(eval_tasks) - len(ready)
         # The candidate sets the evaluations to run need: a damaged one is sampled again first.
         needed = {_library_of(t) for t in ready if t.task_id not in done}
-        run = {k: common[k] for k in ("executor", "workers", "address", "temp_dir")}
-        _sample_missing([t for t in lib_tasks if t.task_id in needed], store, summary, **run)
-        _run_stage("eval", ready, store, summary, **common)
+        _sample_missing([t for t in lib_tasks if t.task_id in needed], store, summary, **ctx.run)
+        if share_gt:
+            _run_eval_shared(ready, ctx)
+        else:
+            _run_stage("eval", ready, ctx)
         # Merge the per-task files into segments: reports and status read a few files.
         t_compact = time.perf_counter()
         store.compact()

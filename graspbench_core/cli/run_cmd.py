@@ -31,6 +31,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="add to a store made with different results-changing settings (mixes results)",
     )
+    p.add_argument(
+        "--no-share-gt",
+        dest="share_gt",
+        action="store_false",
+        help="run the gt trials of an instance in every evaluation task instead of once per "
+        "(instance, gripper, library) for all estimators and conditions (same rows, slower)",
+    )
     p.set_defaults(func=run)
 
 
@@ -81,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
             address=args.address,
             allow_mixed=args.force,
             progress=bar,
+            share_gt=args.share_gt,
             ray_temp_dir=cfg.store / "ray" if args.executor == "ray" and not args.address else None,
         )
     finally:
@@ -95,8 +103,9 @@ def run(args: argparse.Namespace) -> int:
         )
     outcomes = ", ".join(f"{k} {v}" for k, v in sorted(summary.outcomes.items()))
     print(
-        f"trials: {summary.trials} in {summary.wall_s:.1f} s "
-        f"({summary.trials_per_s:.1f} trials/s); outcomes: {outcomes or '-'}"
+        f"trials: {summary.trials} simulated in {summary.wall_s:.1f} s "
+        f"({summary.trials_per_s:.1f} trials/s), {summary.trials_stored} stored "
+        f"({summary.trials_stored_per_s:.1f} trials/s); outcomes: {outcomes or '-'}"
     )
     if summary.missed_instances:
         print(f"instances without an estimate (no trials): {summary.missed_instances}")
