@@ -37,6 +37,7 @@ from .metrics import (
     mesh_source_outcome_table,
     mesh_source_s_gen_table,
     outcome_table,
+    robust_share_table,
     s_est_table,
     s_gen_table,
 )
@@ -53,6 +54,7 @@ __all__ = [
     "INSTANCE_KEYS",
     "OUTCOME_COLORS",
     "POSE_ERROR_LABELS",
+    "ROBUST_READINGS",
     "FigureResult",
     "all_figures",
     "best_gripper_figure",
@@ -73,6 +75,7 @@ __all__ = [
     "mesh_source_s_gen_table",
     "outcome_table",
     "s_est_error_grid_figure",
+    "s_est_readings_ci_table",
     "s_est_scatter_figure",
     "s_est_table",
     "s_est_vs_pose_error_figure",
@@ -394,6 +397,55 @@ def _s_est_ci(table: pd.DataFrame) -> go.Figure:
         title=title,
         barmode="group",
         xaxis_title="estimator",
+        yaxis_title="mean S_est",
+        yaxis_range=[0, 1.05],
+        height=420,
+    )
+    return fig
+
+
+ROBUST_READINGS = ("all library grasps", "robust library grasps")
+"""The two readings of S_est: the paper's (every library grasp) and the knife-edge-checked."""
+
+
+def s_est_readings_ci_table(s_est: pd.DataFrame, s_est_robust: pd.DataFrame) -> pd.DataFrame:
+    """Mean S_est per (estimator, condition) with its interval in both readings, one row each
+    (``reading``: one of :data:`ROBUST_READINGS`), from :func:`s_est_table` and
+    ``s_est_table(..., robust_only=True)``."""
+    parts = [
+        s_est_ci_table(t, by=("estimator", "condition")).assign(reading=r)
+        for t, r in zip((s_est, s_est_robust), ROBUST_READINGS, strict=True)
+    ]
+    return pd.concat(parts, ignore_index=True)
+
+
+def _s_est_readings(table: pd.DataFrame) -> go.Figure:
+    title = "Mean S_est on all library grasps and on the robust ones (95 % bootstrap interval)"
+    if table.empty:
+        return _empty_figure(title, "no instance with a successful gt grasp")
+    fig = go.Figure()
+    x = table["estimator"].astype(str) + " " + table["condition"].astype(str)
+    for reading in ROBUST_READINGS:
+        sel = (table["reading"] == reading).to_numpy()
+        sub = table[sel]
+        fig.add_trace(
+            go.Bar(
+                x=x[sel],
+                y=sub["mean_s_est"],
+                name=reading,
+                error_y={
+                    "type": "data",
+                    "symmetric": False,
+                    "array": sub["ci_high"] - sub["mean_s_est"],
+                    "arrayminus": sub["mean_s_est"] - sub["ci_low"],
+                },
+                hovertemplate="%{x}: S_est %{y:.2f}<extra>" + reading + "</extra>",
+            )
+        )
+    fig.update_layout(
+        title=title,
+        barmode="group",
+        xaxis_title="estimator, condition",
         yaxis_title="mean S_est",
         yaxis_range=[0, 1.05],
         height=420,
@@ -798,11 +850,15 @@ def all_figures(
         ci_obj = s_est_ci_table(s_est, by=("estimator", "condition", "obj_id"))
         counts = instance_count_table(s_est, planned_instances)
         comparison = estimator_comparison_table(s_est)
+        readings = s_est_readings_ci_table(s_est, s_est_table(df, robust_only=True))
         results += [
             FigureResult("s_est_by_estimator", "S_est per estimator, with intervals",
                          _s_est_ci(ci), (("s_est_ci", ci), ("s_est_ci_per_gripper", ci_grip),
                                          ("s_est_ci_per_object", ci_obj),
                                          ("instance_counts", counts))),
+            FigureResult("s_est_robust", "S_est on all and on robust library grasps",
+                         _s_est_readings(readings), (("s_est_readings_ci", readings),
+                                                     ("robust_share", robust_share_table(df)))),
             FigureResult("estimator_comparison", "Paired comparison of estimators",
                          _comparison(comparison), (("estimator_comparison", comparison),)),
         ]  # fmt: skip

@@ -48,6 +48,8 @@ __all__ = [
     "mesh_source_outcome_table",
     "mesh_source_s_gen_table",
     "outcome_table",
+    "robust_share_table",
+    "s_est_readings",
     "s_est_table",
     "s_gen_table",
 ]
@@ -266,8 +268,13 @@ def mesh_source_s_gen_table(df: pd.DataFrame, *, no_candidates: NoCandidates = (
     return out.iloc[order].reset_index(drop=True)
 
 
-def s_est_table(df: pd.DataFrame) -> pd.DataFrame:
+def s_est_table(df: pd.DataFrame, *, robust_only: bool = False) -> pd.DataFrame:
     """``S_est`` per (instance, gripper, estimator, condition), with the instance's pose errors.
+
+    ``robust_only``: the robust reading (issue 15): ``G_gt`` and the est successes counted over
+    the library grasps that passed the knife-edge check only (rows with ``robust`` set); an
+    (instance, gripper) none of whose gt successes is robust has NaN there. The default is the
+    paper's definition, over every library grasp.
 
     Columns: ``scene_id, im_id, obj_id, inst, gripper, estimator, condition, n_gt_success,
     n_est_success, s_est, mesh_source, est_mesh, te_mm, re_deg, add_mm, adi_mm, mssd_mm, mspd_px,
@@ -281,6 +288,8 @@ def s_est_table(df: pd.DataFrame) -> pd.DataFrame:
     keys = list(_S_EST_KEYS)
     is_gt = (inst["stage"] == "gt").to_numpy()
     ok = (inst["outcome"] == "success").to_numpy()
+    if robust_only:
+        ok = ok & inst["robust"].to_numpy(dtype=bool)
     gt_ok = inst.loc[is_gt & ok, [*keys, "grasp_id"]]
     est_ok = inst.loc[~is_gt & ok, [*keys, "grasp_id"]]
     linked = gt_ok.merge(est_ok.drop_duplicates(), on=[*keys, "grasp_id"], how="inner")
@@ -295,6 +304,54 @@ def s_est_table(df: pd.DataFrame) -> pd.DataFrame:
     out = _plain(info.reset_index())
     out["symmetric"] = out["symmetric"].astype(bool)
     return out[cols]
+
+
+def s_est_readings(df: pd.DataFrame) -> pd.DataFrame:
+    """Both readings of ``S_est`` side by side, per (instance, gripper, estimator, condition).
+
+    Columns: the keys, ``n_gt_success, s_est`` (every library grasp: the paper's definition),
+    ``n_gt_robust, s_est_robust`` (the knife-edge-checked library grasps only, see
+    :func:`s_est_table`), ``d_s_est`` (robust minus all) and the instance's pose errors.
+    """
+    full = s_est_table(df)
+    robust = s_est_table(df, robust_only=True)
+    cols = [*_S_EST_KEYS, "n_gt_success", "s_est", "n_gt_robust", "s_est_robust", "d_s_est"]
+    if full.empty:
+        return pd.DataFrame(columns=[*cols, *_INSTANCE_INFO])
+    robust = robust[[*_S_EST_KEYS, "n_gt_success", "s_est"]].rename(
+        columns={"n_gt_success": "n_gt_robust", "s_est": "s_est_robust"}
+    )
+    out = full.merge(robust, on=_S_EST_KEYS, how="left")
+    out["n_gt_robust"] = out["n_gt_robust"].fillna(0).astype(int)
+    out["d_s_est"] = out["s_est_robust"] - out["s_est"]
+    return out[[*cols, *_INSTANCE_INFO]]
+
+
+def robust_share_table(df: pd.DataFrame) -> pd.DataFrame:
+    """The library's knife-edge check per (mesh source, gripper, object) and per gripper.
+
+    Columns: ``mesh_source, gripper, obj_id`` (``"all"`` for a gripper's total),
+    ``n_library`` (library successes), ``n_fragile`` (of them not robust), ``fragile_share``
+    (NaN for an empty library).
+    """
+    lib = df[(df["stage"] == "library") & (df["outcome"] == "success")]
+    cols = ["mesh_source", "gripper", "obj_id", "n_library", "n_fragile", "fragile_share"]
+    if lib.empty:
+        return pd.DataFrame(columns=cols)
+    lib = _plain(lib[["mesh_source", "gripper", "obj_id", "robust"]]).assign(
+        fragile=lambda d: ~d["robust"].astype(bool)
+    )
+    per = lib.groupby(["mesh_source", "gripper", "obj_id"], sort=True)["fragile"].agg(
+        n_library="size", n_fragile="sum"
+    )
+    total = lib.groupby(["mesh_source", "gripper"], sort=True)["fragile"].agg(
+        n_library="size", n_fragile="sum"
+    )
+    total = total.reset_index().assign(obj_id="all")
+    out = pd.concat([per.reset_index().assign(obj_id=lambda d: d["obj_id"].astype(object)), total])
+    out["n_fragile"] = out["n_fragile"].astype(int)
+    out["fragile_share"] = out["n_fragile"] / out["n_library"]
+    return out[cols].reset_index(drop=True)
 
 
 def grasp_transitions(df: pd.DataFrame) -> pd.DataFrame:

@@ -40,11 +40,14 @@ __all__ = [
     "TrialSpec",
     "candidate_seed",
     "est_trials",
+    "fragile_ids",
     "gt_trials",
     "instance_task_id",
     "library_successes",
     "library_trials",
     "missed_row",
+    "perturbed_poses",
+    "robustness_trials",
     "settings_hash",
     "trial_row",
 ]
@@ -84,6 +87,50 @@ def library_trials(
     return [
         TrialSpec(stage, i, physical, eye, grasps.T_o2g[i], float(grasps.width_m[i])) for i in idx
     ]
+
+
+def perturbed_poses(
+    T_o2g: NDArray[np.float64], *, shift_m: float, turn_deg: float
+) -> list[NDArray[np.float64]]:
+    """The knife-edge check's perturbations of one grasp ``T_o2g`` (4, 4): shifted ``shift_m``
+    along its closing axis ``x_g``, and turned ``turn_deg`` about its approach axis ``z_g``
+    (about the TCP); a size of 0 leaves that perturbation out."""
+    T = np.asarray(T_o2g, dtype=np.float64)
+    out = []
+    if shift_m > 0:
+        shifted = T.copy()
+        shifted[:3, 3] += shift_m * T[:3, 0]
+        out.append(shifted)
+    if turn_deg > 0:
+        a = math.radians(turn_deg)
+        R_z = np.array(
+            [[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0, 0, 1]]
+        )
+        turned = T.copy()
+        turned[:3, :3] = T[:3, :3] @ R_z
+        out.append(turned)
+    return out
+
+
+def robustness_trials(
+    grasps: GraspSet, ids: Sequence[int], *, shift_m: float, turn_deg: float
+) -> list[TrialSpec]:
+    """The library stage's knife-edge check: library successes ``ids`` run again at the
+    canonical pose, each perturbed by :func:`perturbed_poses` (``stage="library"``; the trials
+    are not stored as rows). A grasp whose outcome is not ``success`` under one of them is
+    stored with ``robust = False`` (:func:`fragile_ids`)."""
+    eye = np.eye(4)
+    return [
+        TrialSpec("library", int(i), "planning", eye, T, float(grasps.width_m[i]))
+        for i in ids
+        for T in perturbed_poses(grasps.T_o2g[i], shift_m=shift_m, turn_deg=turn_deg)
+    ]
+
+
+def fragile_ids(plan: Sequence[TrialSpec], outcomes: Sequence[str]) -> frozenset[int]:
+    """The grasp ids of :func:`robustness_trials` ``plan`` whose perturbed outcome is not a
+    success: the knife-edge library grasps (``robust = False``)."""
+    return frozenset(int(t.grasp_id) for t, o in zip(plan, outcomes, strict=True) if o != "success")
 
 
 def library_successes(outcomes: Mapping[int, str]) -> list[int]:
@@ -186,9 +233,12 @@ class RowContext:
         return base | errors
 
 
-def trial_row(ctx: RowContext, spec: TrialSpec, result: Any) -> dict[str, Any]:
+def trial_row(
+    ctx: RowContext, spec: TrialSpec, result: Any, *, robust: bool = True
+) -> dict[str, Any]:
     """The results row of one trial of ``spec`` (``result``: a
-    :class:`~graspbench_core.trial.TrialResult`)."""
+    :class:`~graspbench_core.trial.TrialResult`); ``robust=False``: the library grasp is on a
+    knife edge (:func:`fragile_ids`)."""
     return {
         **ctx.columns(),
         "stage": spec.stage,
@@ -203,6 +253,7 @@ def trial_row(ctx: RowContext, spec: TrialSpec, result: Any) -> dict[str, Any]:
         "slip_mm": _mm(result.displacement_m),
         "slip_deg": float(result.rotation_deg),
         "width_m": float(spec.width_m),
+        "robust": bool(robust),
     }
 
 
@@ -210,7 +261,9 @@ def _mm(metres: float) -> float:
     return float(metres) * 1000.0 if math.isfinite(metres) else float("nan")
 
 
-def missed_row(ctx: RowContext, grasp_id: int, width_m: float) -> dict[str, Any]:
+def missed_row(
+    ctx: RowContext, grasp_id: int, width_m: float, *, robust: bool = True
+) -> dict[str, Any]:
     """The est row of a ``G_gt`` grasp of an instance the estimator missed (no trial ran)."""
     return {
         **ctx.columns(),
@@ -226,4 +279,5 @@ def missed_row(ctx: RowContext, grasp_id: int, width_m: float) -> dict[str, Any]
         "slip_mm": float("nan"),
         "slip_deg": float("nan"),
         "width_m": float(width_m),
+        "robust": bool(robust),
     }

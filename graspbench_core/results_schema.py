@@ -32,6 +32,12 @@ Row conventions (what the runner must write)
   grasp gets an est row with ``outcome="missed"``, ``phase="spawn"``, ``n_steps=0``, NaN pose
   errors; every gt and est row of that task has ``detected=False``. Library rows have
   ``detected=True``.
+- ``robust``: ``False`` for a library grasp on a knife edge: a ``stage="library"`` success
+  whose outcome changed when it was run again shifted ``robust_shift_m`` along its closing axis
+  or turned ``robust_turn_deg`` about its approach axis (issue 15; the settings hash records
+  both sizes). The gt and est rows of that grasp carry the library's flag; every other row
+  (failed candidates, ``library_on_gt``) is ``True``: robust S_est is S_est over the ``G_gt``
+  grasps with ``robust`` set.
 - ``collision_free``: whether the candidate set was collision-filtered by the sampler (the
   paper's candidates are not: ``False``). ``object_mass_kg``: the physical object's mass.
 """
@@ -117,6 +123,7 @@ COLUMNS: dict[str, pa.DataType] = {
     "object_mass_kg": pa.float64(),
     "settings_hash": pa.string(),
     "seed": pa.int64(),
+    "robust": pa.bool_(),
 }
 """Every column, in file order, with its Arrow type. Every row has every column (no nulls)."""
 
@@ -343,6 +350,7 @@ def synthetic_rows(
         out["width_m"] = rng.uniform(0.01, 0.08, n)
         out["settings_hash"] = np.full(n, "synthetic")
         out["seed"] = np.full(n, seed, dtype=np.int64)
+        out["robust"] = np.ones(n, dtype=bool)
         return out
 
     nan = np.nan

@@ -45,13 +45,16 @@ from .grasps import read_cached_candidates, reuse_problem, store_candidates_path
 from .pose_errors import ModelErrorContext, compute_pose_errors
 from .protocol import (
     RowContext,
+    TrialSpec,
     candidate_seed,
     est_trials,
+    fragile_ids,
     gt_trials,
     instance_task_id,
     library_successes,
     library_trials,
     missed_row,
+    robustness_trials,
     settings_hash,
     trial_row,
 )
@@ -127,6 +130,8 @@ class EvalTask:
     collision_free: bool = False
     detected: bool = True
     """False: the estimator missed the instance (``T_c2o_est`` is unused, rows say ``missed``)."""
+    fragile_ids: tuple[int, ...] = ()
+    """The library grasps of ``grasp_ids`` on a knife edge (their rows: ``robust = False``)."""
 
 
 @dataclass(frozen=True)
@@ -334,7 +339,18 @@ def execute_task(
             meshes["gt"] = _mesh(task.gt_mesh_path)
             plan += library_trials(grasps, ids, on_gt=True)
         results = run_trials(plan, spec, meshes, settings)
-        rows = [trial_row(ctx, t, r) for t, r in zip(plan, results, strict=True)]
+        # the knife-edge check: every library success again, perturbed (not stored as rows)
+        ok = [t.grasp_id for t, r in zip(plan, results, strict=True) if _is_library_success(t, r)]
+        check = robustness_trials(
+            grasps, ok, shift_m=settings.robust_shift_m, turn_deg=settings.robust_turn_deg
+        )
+        check_results = run_trials(check, spec, meshes, settings)
+        fragile = fragile_ids(check, [r.outcome for r in check_results])
+        rows = [
+            trial_row(ctx, t, r, robust=not (t.stage == "library" and t.grasp_id in fragile))
+            for t, r in zip(plan, results, strict=True)
+        ]
+        results = [*results, *check_results]
     else:
         if step == "est" and ids is None:
             raise ValueError("execute_task(step='est'): the G_gt grasp ids are required")
@@ -357,14 +373,24 @@ def execute_task(
             est_plan = est_trials(grasps, G_gt, T_w2o_gt, T_w2o_est)
             results += run_trials(est_plan, spec, meshes, settings)
             plan += est_plan
-        rows = [trial_row(ctx, t, r) for t, r in zip(plan, results, strict=True)]
+        fragile = frozenset(task.fragile_ids)
+        rows = [
+            trial_row(ctx, t, r, robust=t.grasp_id not in fragile)
+            for t, r in zip(plan, results, strict=True)
+        ]
         if T_w2o_est is None and step != "gt":
-            rows += [missed_row(ctx, i, float(grasps.width_m[i])) for i in G_gt]
+            rows += [
+                missed_row(ctx, i, float(grasps.width_m[i]), robust=i not in fragile) for i in G_gt
+            ]
     return TaskOutput(
         rows=pd.DataFrame(rows) if rows else empty_rows(),
         n_trials=len(results),
         trial_wall_s=float(sum(r.wall_time_s for r in results)),
     )
+
+
+def _is_library_success(spec: TrialSpec, result: Any) -> bool:
+    return spec.stage == "library" and result.outcome == "success"
 
 
 def gt_share_key(task: EvalTask) -> EvalTask:
@@ -519,11 +545,13 @@ def plan_eval_tasks(
     library_successes: dict[tuple[str, str, int], tuple[int, ...]],
     *,
     matched: tuple[list[MatchedInstance], int] | None = None,
+    fragile: dict[tuple[str, str, int], tuple[int, ...]] | None = None,
 ) -> tuple[list[EvalTask], int]:
     """Evaluation tasks for every (condition, estimator, gripper, matched GT instance).
 
     ``library_successes[(mesh_source, gripper, obj_id)]`` are the successful candidate ids;
-    ``matched`` is :func:`match_instances`' answer when already computed.
+    ``matched`` is :func:`match_instances`' answer when already computed; ``fragile`` the
+    library's knife-edge grasps per key (``robust = False`` rows).
     Returns the tasks and the number of (evaluation, instance) pairs without an estimate.
     """
     matches, missed = matched if matched is not None else match_instances(cfg, dataset)
@@ -560,6 +588,7 @@ def plan_eval_tasks(
                     trial_overrides=cfg.task_trial_overrides(inst.obj_id),
                     collision_free=cfg.collision_free,
                     detected=m.T_c2o_est is not None,
+                    fragile_ids=(fragile or {}).get(lib_key, ()),
                 )
             )
     return tasks, missed
@@ -587,11 +616,15 @@ def instance_counts(
     return out
 
 
-def _library_successes(store: ResultsStore) -> dict[tuple[str, str, int], tuple[int, ...]]:
-    table = store.read(
-        columns=["mesh_source", "gripper", "obj_id", "grasp_id", "outcome"],
-        where={"stage": "library", "outcome": "success"},
-    )
+def _library_successes(
+    store: ResultsStore, *, robust: bool | None = None
+) -> dict[tuple[str, str, int], tuple[int, ...]]:
+    """The library (successful candidate ids) per (mesh source, gripper, object); ``robust``
+    keeps only the grasps whose ``robust`` flag is that."""
+    where: dict[str, object] = {"stage": "library", "outcome": "success"}
+    if robust is not None:
+        where["robust"] = robust
+    table = store.read(columns=["mesh_source", "gripper", "obj_id", "grasp_id"], where=where)
     out: dict[tuple[str, str, int], tuple[int, ...]] = {}
     if len(table):
         for (source, gripper, obj_id), grp in table.groupby(
@@ -936,7 +969,11 @@ def run_experiment(
         _run_stage("library", lib_tasks, ctx)
         t_plan = time.perf_counter()
         eval_tasks, summary.missed_instances = plan_eval_tasks(
-            cfg, dataset, _library_successes(store), matched=matched.result()
+            cfg,
+            dataset,
+            _library_successes(store),
+            matched=matched.result(),
+            fragile=_library_successes(store, robust=False),
         )
         log.info(
             "planned %d evaluation tasks in %.1f s", len(eval_tasks), time.perf_counter() - t_plan

@@ -27,11 +27,26 @@ from numpy.typing import ArrayLike, NDArray
 
 from .grasps import GraspSet
 from .grippers import GripperSpec
-from .protocol import TrialSpec, est_trials, gt_trials, library_successes, library_trials
+from .protocol import (
+    TrialSpec,
+    est_trials,
+    fragile_ids,
+    gt_trials,
+    library_successes,
+    library_trials,
+    robustness_trials,
+)
 from .transforms import check_transform
 from .trial import TrialResult, TrialSettings, error_result, run_trial
 
-__all__ = ["InstanceResult", "LibraryResult", "build_library", "evaluate_instance", "run_trials"]
+__all__ = [
+    "InstanceResult",
+    "LibraryResult",
+    "build_library",
+    "check_robustness",
+    "evaluate_instance",
+    "run_trials",
+]
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +64,14 @@ class LibraryResult:
     """Candidate ids of the successful grasps (the library), ascending."""
     library: GraspSet
     """The successful grasps (``grasps.select(library_ids)``)."""
+    fragile_ids: frozenset[int] = frozenset()
+    """Library ids on a knife edge: a perturbed re-run (:func:`check_robustness`) did not
+    succeed (empty when the check was not asked for)."""
+
+    @property
+    def robust_ids(self) -> NDArray[np.int64]:
+        """The library ids that passed the knife-edge check, ascending."""
+        return np.array([i for i in self.library_ids if int(i) not in self.fragile_ids], np.int64)
 
     @property
     def S_gen(self) -> float:
@@ -113,14 +136,39 @@ def run_trials(
     return out
 
 
+def check_robustness(
+    mesh: trimesh.Trimesh,
+    gripper: GripperSpec,
+    grasps: GraspSet,
+    ids: ArrayLike,
+    *,
+    settings: TrialSettings | None = None,
+) -> frozenset[int]:
+    """The knife-edge check of the library stage: the successes ``ids`` run again on ``mesh``
+    at the canonical pose, shifted ``settings.robust_shift_m`` along the closing axis and turned
+    ``settings.robust_turn_deg`` about the approach axis; returns the ids whose outcome changed
+    under either (stored with ``robust = False``)."""
+    settings = settings or TrialSettings()
+    plan = robustness_trials(
+        grasps,
+        [int(i) for i in np.asarray(ids).reshape(-1)],
+        shift_m=settings.robust_shift_m,
+        turn_deg=settings.robust_turn_deg,
+    )
+    results = run_trials(plan, gripper, {"planning": mesh}, settings)
+    return fragile_ids(plan, [r.outcome for r in results])
+
+
 def build_library(
     mesh: trimesh.Trimesh,
     gripper: GripperSpec,
     grasps: GraspSet,
     *,
     settings: TrialSettings | None = None,
+    check_robust: bool = True,
 ) -> LibraryResult:
-    """Run every candidate of ``grasps`` on ``mesh`` at the canonical pose (``T_w2o = I``)."""
+    """Run every candidate of ``grasps`` on ``mesh`` at the canonical pose (``T_w2o = I``);
+    ``check_robust``: then :func:`check_robustness` on the successes (``fragile_ids``)."""
     settings = settings or TrialSettings()
     if grasps.gripper != gripper.name:
         raise ValueError(
@@ -134,6 +182,9 @@ def build_library(
         results=tuple(results),
         library_ids=ids,
         library=grasps.select(ids),
+        fragile_ids=check_robustness(mesh, gripper, grasps, ids, settings=settings)
+        if check_robust
+        else frozenset(),
     )
 
 

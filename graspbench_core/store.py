@@ -74,9 +74,9 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 STORE_FORMAT = "graspbench-results"
-STORE_VERSION = 2
+STORE_VERSION = 3
 """2: rows carry reason, slip_mm / slip_deg, detected, collision_free, object_mass_kg; stages
-library_on_gt; outcome missed."""
+library_on_gt; outcome missed. 3: rows carry ``robust`` (the library's knife-edge check)."""
 _META = "store.json"
 _PLAN = "plan.json"
 _FAILURES = "failures.jsonl"
@@ -298,9 +298,15 @@ class ResultsStore:
                 f"expected {STORE_FORMAT!r}"
             )
         if meta.get("version") != STORE_VERSION:
+            why = (
+                " (made before the library's knife-edge check and its 'robust' column: run "
+                "the experiment into a new store)"
+                if meta.get("version") == 2
+                else ""
+            )
             raise ValueError(
                 f"results store {meta_path}: version {meta.get('version')!r}; this graspbench "
-                f"reads version {STORE_VERSION}"
+                f"reads version {STORE_VERSION}{why}"
             )
         return meta
 

@@ -51,6 +51,14 @@ class Tolerances:
     """Trial with ``success_rule="held_still"``: the object turned more than this relative to the
     gripper -> ``slipped`` (degrees)."""
 
+    robust_shift_m: float = 0.5e-3
+    """Knife-edge check of the library stage: each library success is run again with the grasp
+    shifted this far along its closing axis ``x_g``; 0 skips this perturbation."""
+
+    robust_turn_deg: float = 0.5
+    """Knife-edge check: ... and turned this far about its approach axis ``z_g``; 0 skips it.
+    A success whose outcome changes under either is stored with ``robust = False``."""
+
     min_object_thickness_m: float = 1e-4
     """A physics object thinner than this along its thinnest principal axis is refused as flat
     (V-HACD does not return on a planar mesh; metres)."""

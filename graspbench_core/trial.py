@@ -193,6 +193,13 @@ class TrialSettings:
     stall_speed_fraction: float = tol.stall_speed_fraction
     """Fast protocol: the fingers stalled when the driver moved less than this fraction of its
     closing speed over ``stall_window_s``."""
+    robust_shift_m: float = tol.robust_shift_m
+    """Library stage, knife-edge check: each success is run again shifted this far along its
+    closing axis (0: not); not a parameter of one trial, but it changes the stored ``robust``
+    column, so the settings hash records it."""
+    robust_turn_deg: float = tol.robust_turn_deg
+    """Library stage, knife-edge check: ... and turned this far about its approach axis (0: not).
+    """
 
     def __post_init__(self) -> None:
         for name in (
@@ -225,6 +232,8 @@ class TrialSettings:
             "gravity_settle_s",
             "lift_height_m",
             "hold_time_s",
+            "robust_shift_m",
+            "robust_turn_deg",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):

@@ -117,7 +117,7 @@ def test_a_damaged_segment_is_named(store_copy: Path, capsys) -> None:
     [segment] = (store / "segments").glob("*.parquet")
     data = bytearray(segment.read_bytes())
     data[len(data) // 2] ^= 0xFF
-    data[-12] ^= 0xFF  # the footer too
+    data[-6] ^= 0xFF  # the footer too: its length field (a flip inside its metadata may be benign)
     segment.write_bytes(bytes(data))
     assert main(["status", str(store)]) == 1
     _one_line_error(capsys, str(segment), "damaged results file")

@@ -75,8 +75,8 @@ def test_shared_gt_stores_the_unshared_rows(unshared, tmp_path: Path) -> None:
     pd.testing.assert_frame_equal(_rows(cfg.store), expected)
     # the same rows stored, from fewer trials: every gt run once instead of once per estimator
     n_gt = int((expected.stage == "gt").sum())
-    assert summary.trials_stored == before.trials_stored == before.trials
-    assert summary.trials == before.trials - n_gt + n_gt // 3
+    assert summary.trials_stored == before.trials_stored == len(expected)
+    assert before.trials - summary.trials == n_gt - n_gt // 3
     assert (
         ResultsStore.open(cfg.store, read_only=True).planned_tasks()
         == ResultsStore.open(store, read_only=True).planned_tasks()

@@ -38,9 +38,10 @@ def run(args: argparse.Namespace) -> int:
         out = asdict(prog)
         out["config_hashes"] = list(store.config_hashes)
         out["failures"] = {t: asdict(f) for t, f in failures.items()}
-        counts, ci = _s_est_tables(store)
+        counts, ci, ci_robust = _s_est_tables(store)
         out["instances"] = counts.to_dict("records")
         out["s_est"] = ci.to_dict("records")
+        out["s_est_robust"] = ci_robust.to_dict("records")
         print(json.dumps(out, indent=2, sort_keys=True, default=_json_scalar))
         return 0
     meta = store.metadata
@@ -90,7 +91,8 @@ def _json_scalar(v):
 
 
 def _s_est_tables(store):
-    """The instance counts and the S_est intervals per (estimator, condition[, gripper])."""
+    """The instance counts and the S_est intervals per (estimator, condition[, gripper]): on
+    every library grasp (the paper's S_est) and on the robust ones (knife edges left out)."""
     import pandas as pd
 
     from ..metrics import s_est_table
@@ -99,32 +101,42 @@ def _s_est_tables(store):
     rows = store.read(where={"stage": ["gt", "est"]}, categorical=False)
     s_est = s_est_table(rows)
     counts = instance_count_table(s_est, store.planned_instances())
-    ci = pd.concat(
-        [
-            s_est_ci_table(s_est, by=("estimator", "condition")).assign(gripper="all"),
-            s_est_ci_table(s_est, by=("estimator", "condition", "gripper")),
-        ],
-        ignore_index=True,
-    )
-    return counts, ci
+
+    def intervals(table):
+        return pd.concat(
+            [
+                s_est_ci_table(table, by=("estimator", "condition")).assign(gripper="all"),
+                s_est_ci_table(table, by=("estimator", "condition", "gripper")),
+            ],
+            ignore_index=True,
+        )
+
+    return counts, intervals(s_est), intervals(s_est_table(rows, robust_only=True))
 
 
 def _print_s_est(store) -> None:
-    """Per estimator: instances, detected, missed, empty G_gt, and S_est with its interval."""
-    counts, table = _s_est_tables(store)
+    """Per estimator: instances, detected, missed, empty G_gt, and S_est with its interval, on
+    all library grasps and on the robust ones."""
+    counts, table, robust = _s_est_tables(store)
     if counts.empty:
         return
     ci = {(r.estimator, r.condition, r.gripper): r for r in table.itertuples(index=False)}
+    ci_r = {(r.estimator, r.condition, r.gripper): r for r in robust.itertuples(index=False)}
     print()
     print("S_est per estimator (mean over instances and grippers; 95 % bootstrap interval over")
-    print("instances; missed instances count as 0 under missing=fail, empty G_gt is left out):")
+    print("instances; missed instances count as 0 under missing=fail, empty G_gt is left out);")
+    print("'robust': over the library grasps whose outcome survived the knife-edge check only:")
     w = max(12, *(len(str(e)) for e in counts["estimator"])) + 2
     head = f"{'estimator':<{w}}{'condition':<14}{'gripper':<16}{'instances':>10}{'detected':>10}"
-    print(head + f"{'missed':>14}{'empty G_gt':>12}{'in S_est':>10}  S_est [95 % CI]")
+    print(
+        head + f"{'missed':>14}{'empty G_gt':>12}{'in S_est':>10}  {'S_est [95 % CI]':<20}"
+        "  S_est robust [95 % CI]"
+    )
     for (est, cond), grp in counts.groupby(["estimator", "condition"], sort=True):
         first = next(grp.itertuples(index=False))
         for r in grp.itertuples(index=False):
-            print(_s_est_line(r, ci.get((est, cond, r.gripper)), w))
+            key = (est, cond, r.gripper)
+            print(_s_est_line(r, ci.get(key), ci_r.get(key), w))
         if len(grp) > 1:
             overall = ci.get((est, cond, "all"))
             total = first._replace(  # empty G_gt: the (instance, gripper) pairs add up
@@ -132,13 +144,18 @@ def _print_s_est(store) -> None:
                 n_empty_G_gt=f"{int(grp['n_empty_G_gt'].sum())} pairs",
                 n_in_s_est=0 if overall is None else int(overall.n_instances),
             )
-            print(_s_est_line(total, ci.get((est, cond, "all")), w))
+            key = (est, cond, "all")
+            print(_s_est_line(total, ci.get(key), ci_r.get(key), w))
 
 
-def _s_est_line(r, ci, w: int) -> str:
+def _ci_text(ci) -> str:
+    return "-" if ci is None else f"{ci.mean_s_est:.2f} [{ci.ci_low:.2f}, {ci.ci_high:.2f}]"
+
+
+def _s_est_line(r, ci, ci_robust, w: int) -> str:
     missed = f"{r.n_missed} ({r.missing})"
-    value = "-" if ci is None else f"{ci.mean_s_est:.2f} [{ci.ci_low:.2f}, {ci.ci_high:.2f}]"
     return (
         f"{r.estimator:<{w}}{r.condition:<14}{r.gripper:<16}{r.n_instances:>10}{r.n_detected:>10}"
-        f"{missed:>14}{r.n_empty_G_gt:>12}{r.n_in_s_est:>10}  {value}"
+        f"{missed:>14}{r.n_empty_G_gt:>12}{r.n_in_s_est:>10}  {_ci_text(ci):<20}"
+        f"  {_ci_text(ci_robust)}"
     )
