@@ -46,7 +46,12 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 TARGET_RATIO = 5.0
 TARGET_AGREEMENT = 0.97
+TARGET_FLOOR_GAP = 0.01
+"""Issue 15, item 3: fast-vs-reference agreement within 1 point of the reference's own
+self-agreement under the shift, per gripper."""
 DEFAULT_PERTURB_M = 1e-6
+FLOOR_COLUMNS = ("group", "n", "fast_vs_ref", "ref_vs_shifted_ref", "difference", "within_1_point")
+"""The columns of :func:`agreement_table`."""
 
 
 def _mesh_path(oid: int) -> Path:
@@ -142,6 +147,61 @@ def main() -> None:
     report(results, args.perturb_m)
 
 
+def agreement_table(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Agreement against the noise floor, one row per gripper then ``all``.
+
+    ``fast_vs_ref``: share of grasps where the fast protocol's outcome equals the reference's;
+    ``ref_vs_shifted_ref``: share where the reference agrees with itself on the grasp shifted
+    ``--perturb-m`` along its closing axis (NaN when it was not run); ``difference``: the first
+    minus the second (negative: the fast protocol is less reproducible than the physics
+    allows); ``within_1_point``: ``|difference| <= 1`` point (None without the floor).
+    """
+    counts: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
+    for r in results:
+        if "skipped" in r:
+            continue
+        fast, ref = r["fast"]["outcomes"], r["reference"]["outcomes"]
+        shifted = r["perturbed"]["outcomes"] if "perturbed" in r else None
+        for group in (r["gripper"], "all"):
+            c = counts[group]
+            c["n"] += len(ref)
+            c["agree"] += sum(a == b for a, b in zip(fast, ref, strict=True))
+            if shifted is not None:
+                c["floor_n"] += len(ref)
+                c["floor"] += sum(a == b for a, b in zip(ref, shifted, strict=True))
+    rows = []
+    for group in [g for g in counts if g != "all"] + (["all"] if "all" in counts else []):
+        c = counts[group]
+        agree = c["agree"] / c["n"]
+        floor = c["floor"] / c["floor_n"] if c["floor_n"] else float("nan")
+        diff = agree - floor
+        rows.append(
+            {
+                "group": group,
+                "n": c["n"],
+                "fast_vs_ref": agree,
+                "ref_vs_shifted_ref": floor,
+                "difference": diff,
+                "within_1_point": None if np.isnan(diff) else bool(abs(diff) <= TARGET_FLOOR_GAP),
+            }
+        )
+    return rows
+
+
+def print_agreement_table(rows: list[dict[str, Any]], perturb_m: float) -> None:
+    """:func:`agreement_table` as text."""
+    print(
+        f"\nagreement against the noise floor (reference vs itself, grasps shifted "
+        f"{perturb_m * 1e6:g} um; target: difference within {TARGET_FLOOR_GAP:.0%} per gripper):"
+    )
+    print(f"  {'gripper':<16}{'n':>6}{'fast vs ref':>13}{'ref vs shifted':>16}{'diff':>9}  ok")
+    for r in rows:
+        ok = {None: "-", True: "yes", False: "NO"}[r["within_1_point"]]
+        floor = "-" if np.isnan(r["ref_vs_shifted_ref"]) else f"{r['ref_vs_shifted_ref']:.1%}"
+        diff = "-" if np.isnan(r["difference"]) else f"{100 * r['difference']:+.1f} pt"
+        print(f"  {r['group']:<16}{r['n']:>6}{r['fast_vs_ref']:>13.1%}{floor:>16}{diff:>9}  {ok}")
+
+
 def report(results: list[dict[str, Any]], perturb_m: float) -> None:
     """Totals per gripper and overall, the raw physics cost and the disagreements."""
     done = [r for r in results if "skipped" not in r]
@@ -194,6 +254,7 @@ def report(results: list[dict[str, Any]], perturb_m: float) -> None:
     print(f"  ratio     {ratio:8.2f}x   (target >= {TARGET_RATIO:.0f}x)")
     print(f"  agreement {agreement:8.1%}   (target >= {TARGET_AGREEMENT:.0%})")
     if perturb_m > 0:
+        print_agreement_table(agreement_table(results), perturb_m)
         stable = totals["stable"]
         stable_agreement = totals["stable_agree"] / max(stable, 1)
         print(

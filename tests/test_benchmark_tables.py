@@ -1,0 +1,58 @@
+"""The benchmarks' table functions on tiny hand-made inputs (issue 15, item 3)."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from pathlib import Path
+
+import pytest
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", BENCHMARKS / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _pair(gripper: str, fast: list[str], ref: list[str], shifted: list[str] | None) -> dict:
+    out = {"obj": 2, "gripper": gripper, "n": len(ref), "fast": {"outcomes": fast}}
+    out["reference"] = {"outcomes": ref}
+    if shifted is not None:
+        out["perturbed"] = {"outcomes": shifted}
+    return out
+
+
+def test_trial_throughput_reports_agreement_against_the_floor(capsys) -> None:
+    tt = _load("trial_throughput")
+    s, f = "success", "slipped"
+    results = [
+        # franka: fast agrees on 3 of 4, the reference with itself on 3 of 4 -> difference 0
+        _pair("franka", [s, s, f, f], [s, s, f, s], [s, s, f, f]),
+        # wsg_50: fast 2 of 4, reference 4 of 4 -> 50 points below the floor
+        _pair("wsg_50", [s, f, f, s], [s, s, f, f], [s, s, f, f]),
+        {"obj": 2, "gripper": "wsg_32", "skipped": "no candidates"},
+    ]
+    rows = tt.agreement_table(results)
+    assert [r["group"] for r in rows] == ["franka", "wsg_50", "all"]
+    assert all(set(tt.FLOOR_COLUMNS) == set(r) for r in rows)
+    franka, wsg, total = rows
+    assert franka["fast_vs_ref"] == 0.75 and franka["ref_vs_shifted_ref"] == 0.75
+    assert franka["difference"] == 0.0 and franka["within_1_point"] is True
+    assert wsg["difference"] == pytest.approx(-0.5) and wsg["within_1_point"] is False
+    assert total["n"] == 8 and total["fast_vs_ref"] == 5 / 8
+    assert total["ref_vs_shifted_ref"] == 7 / 8
+    tt.print_agreement_table(rows, 1e-6)
+    text = capsys.readouterr().out
+    assert "ref vs shifted" in text and "-50.0 pt" in text and "NO" in text
+
+
+def test_trial_throughput_table_without_the_floor() -> None:
+    tt = _load("trial_throughput")
+    [franka, total] = tt.agreement_table([_pair("franka", ["success"], ["success"], None)])
+    assert franka["fast_vs_ref"] == 1.0 and math.isnan(franka["ref_vs_shifted_ref"])
+    assert franka["within_1_point"] is None and total["group"] == "all"
