@@ -20,11 +20,13 @@ from graspbench_core.protocol import (
     TrialSpec,
     candidate_seed,
     est_trials,
+    fragile_ids,
     gt_trials,
     instance_task_id,
     library_successes,
     library_trials,
     missed_row,
+    robustness_trials,
     settings_hash,
     trial_row,
 )
@@ -153,11 +155,10 @@ def evaluate_candidates(
     g = r.grasps
     settings = data.trial_settings(r.instance.obj_id)
     outcomes = GraspOutcomes()
-    rows: list[dict[str, Any]] = []
     done, total = 0, len(g)
 
-    def run(plan: list[TrialSpec], ctx: RowContext) -> dict[int, str]:
-        """Submit a stage's plan to the pool (batch lane), wait, add its rows."""
+    def run(plan: list[TrialSpec]) -> list[Any]:
+        """Submit a stage's plan to the pool (batch lane), wait; the trials' results."""
         nonlocal done
         jobs = [
             pool.submit(
@@ -174,32 +175,54 @@ def evaluate_candidates(
             )
             for t in plan
         ]
-        out: dict[int, str] = {}
-        for t, job in zip(plan, jobs, strict=True):
+        out = []
+        for job in jobs:
             if cancelled():
                 for j in jobs:
                     j.cancel()
                 raise EvaluationCancelledError("the page closed during the evaluation")
             job.done.wait()
-            result = _result_of(job, settings.protocol)
-            rows.append(trial_row(ctx, t, result))
-            out[t.grasp_id] = str(result.outcome)
+            out.append(_result_of(job, settings.protocol))
             done += 1
             if progress is not None:
                 progress(done, total)
         return out
 
-    library = run(library_trials(g), row_context(data, r, library=True))
-    outcomes.library = library
-    ids = library_successes(library)
-    total += len(ids)
+    # the library stage, with the runner's knife-edge check on its successes (no rows)
+    lib_plan = library_trials(g)
+    lib_results = run(lib_plan)
+    outcomes.library = {
+        t.grasp_id: str(x.outcome) for t, x in zip(lib_plan, lib_results, strict=True)
+    }
+    ids = library_successes(outcomes.library)
+    check = robustness_trials(
+        g, ids, shift_m=settings.robust_shift_m, turn_deg=settings.robust_turn_deg
+    )
+    total += len(check) + len(ids)
+    fragile = fragile_ids(check, [str(x.outcome) for x in run(check)])
+    lib_ctx = row_context(data, r, library=True)
+    rows: list[dict[str, Any]] = [
+        trial_row(lib_ctx, t, x, robust=t.grasp_id not in fragile)
+        for t, x in zip(lib_plan, lib_results, strict=True)
+    ]
     eval_ctx = row_context(data, r, library=False)
-    outcomes.gt = run(gt_trials(g, ids, r.poses.T_w2o_gt), eval_ctx)
+
+    def evaluate(plan: list[TrialSpec]) -> dict[int, str]:
+        results = run(plan)
+        rows.extend(
+            trial_row(eval_ctx, t, x, robust=t.grasp_id not in fragile)
+            for t, x in zip(plan, results, strict=True)
+        )
+        return {t.grasp_id: str(x.outcome) for t, x in zip(plan, results, strict=True)}
+
+    outcomes.gt = evaluate(gt_trials(g, ids, r.poses.T_w2o_gt))
     G_gt = library_successes(outcomes.gt)
     T_w2o_est = r.poses.T_w2o_est if r.T_c2o_est is not None else None
     total += len(G_gt)
-    outcomes.est = run(est_trials(g, G_gt, r.poses.T_w2o_gt, T_w2o_est), eval_ctx)
+    outcomes.est = evaluate(est_trials(g, G_gt, r.poses.T_w2o_gt, T_w2o_est))
     if T_w2o_est is None:
-        rows += [missed_row(eval_ctx, i, float(g.width_m[i])) for i in G_gt]
+        rows += [
+            missed_row(eval_ctx, i, float(g.width_m[i]), robust=i not in fragile) for i in G_gt
+        ]
         outcomes.est = dict.fromkeys(G_gt, "missed")
     return pd.DataFrame(rows, columns=list(COLUMNS)), outcomes

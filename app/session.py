@@ -429,7 +429,9 @@ class ClientSession:
             note = f"estimator **{s.estimator}** (score {r.score:.3f}, mesh {r.est_mesh})"
         elif s.estimator == WHAT_IF:
             note = "what-if: GT pose plus the sliders' error"
-        self.info.show_errors(r.errors, s_est=self._s_est(r), note=note)
+        self.info.show_errors(
+            r.errors, s_est=self._s_est(r), s_est_robust=self._s_est(r, robust=True), note=note
+        )
 
     def _empty_filter_hint(self, r: Resolved, o: GraspOutcomes) -> str:
         """Why no candidate passes the selection's filter, and what to do."""
@@ -473,14 +475,15 @@ class ClientSession:
         tested = len(o.est if r.selection.execute_at == "est" else o.gt)
         return f"no candidate ended as `{f}` at the {where} ({tested} tested there)"
 
-    def _s_est(self, r: Resolved) -> float | None:
+    def _s_est(self, r: Resolved, *, robust: bool = False) -> float | None:
         """S_est of ``r`` from the known rows, by the store's own definition
-        (:func:`graspbench_core.metrics.s_est_table`); None when not known (yet) or undefined.
-        This page's Run trial clicks never enter it."""
+        (:func:`graspbench_core.metrics.s_est_table`; ``robust``: on the knife-edge-checked
+        library grasps only); None when not known (yet) or undefined. This page's Run trial
+        clicks never enter it."""
         sub = self._instance_rows(r)
         if sub is None:
             return None
-        value = metrics.s_est_table(sub)["s_est"]
+        value = metrics.s_est_table(sub, robust_only=robust)["s_est"]
         return float(value.iloc[0]) if len(value) and np.isfinite(value.iloc[0]) else None
 
     def _update_scene(self, r: Resolved, display: GripperDisplay | None, *, first: bool) -> None:
@@ -847,11 +850,13 @@ class ClientSession:
             self._update_plots()
         s_gen = metrics.s_gen_table(ev.rows)["s_gen"]  # the store's definitions
         s_est = self._s_est(ev.resolved)
+        s_rob = self._s_est(ev.resolved, robust=True)
         if current:
             self.eval_panel.set_status(
                 f"done: {len(ev.rows)} trials · S_gen "
                 f"{float(s_gen.iloc[0]) if len(s_gen) else float('nan'):.2f} · S_est "
-                f"{'n/a' if s_est is None else f'{s_est:.2f}'}"
+                f"{'n/a' if s_est is None else f'{s_est:.2f}'} (robust grasps: "
+                f"{'n/a' if s_rob is None else f'{s_rob:.2f}'})"
             )
 
     def evaluate_all(self, *, wait: bool = False) -> Evaluation | None:

@@ -356,12 +356,15 @@ def test_runner_and_inspector_give_the_same_outcomes(tmp_path, pool, ycbv_dir, g
         live = s.live.frame()
         live = live[live["obj_id"] == 2]  # not the opening selection's background evaluation
         shown = s._s_est(s.resolved)  # the S_est the page shows for the selection
+        shown_robust = s._s_est(s.resolved, robust=True)
+        assert "S_est, robust grasps" in s.info.errors.content
     finally:
         s.close()
         s.client.server.stop()
     keys = ["task_id", "stage", "grasp_id"]
     mine = stored[(stored["stage"] == "library") | (stored["scene_id"] == 54)]
     cols = [*keys, "outcome", "phase", "n_steps", "reason", "width_m", "settings_hash", "seed"]
+    cols.append("robust")  # the same knife-edge check on both sides
     a = mine[cols].sort_values(keys).reset_index(drop=True)
     b = live[cols].sort_values(keys).reset_index(drop=True)
     assert len(a) > 12 and (a["stage"] == "est").any()
@@ -371,6 +374,9 @@ def test_runner_and_inspector_give_the_same_outcomes(tmp_path, pool, ycbv_dir, g
     stored = s_est_table(mine)
     value = float(stored.loc[stored["scene_id"] == 54, "s_est"].iloc[0])
     assert shown == pytest.approx(value) or (shown is None and np.isnan(value))
+    robust = s_est_table(mine, robust_only=True)
+    value = float(robust.loc[robust["scene_id"] == 54, "s_est"].iloc[0])
+    assert shown_robust == pytest.approx(value) or (shown_robust is None and np.isnan(value))
 
 
 def test_bad_dataset_page_still_builds(tmp_path: Path, pool) -> None:

@@ -13,8 +13,11 @@ from graspbench_core.pose_errors import PoseErrors
 __all__ = ["InfoPanel", "errors_markdown", "problems_markdown"]
 
 
-def errors_markdown(errors: PoseErrors | None, *, s_est: float | None = None) -> str:
-    """A markdown table of the six BOP errors (and ``S_est`` when known)."""
+def errors_markdown(
+    errors: PoseErrors | None, *, s_est: float | None = None, s_est_robust: float | None = None
+) -> str:
+    """A markdown table of the six BOP errors (and ``S_est`` when known: on all library grasps,
+    the paper's reading, and on the knife-edge-checked robust ones)."""
     if errors is None:
         return "_no estimate: pose errors unavailable_"
     rows = [
@@ -27,6 +30,12 @@ def errors_markdown(errors: PoseErrors | None, *, s_est: float | None = None) ->
     ]
     if s_est is not None:
         rows.append(("S_est", "n/a" if not np.isfinite(s_est) else f"{s_est:.2f}"))
+        robust = (
+            "n/a"
+            if s_est_robust is None or not np.isfinite(s_est_robust)
+            else (f"{s_est_robust:.2f}")
+        )
+        rows.append(("S_est, robust grasps", robust))
     return "| error | value |\n|---|---|\n" + "\n".join(f"| {a} | {b} |" for a, b in rows)
 
 
@@ -81,7 +90,12 @@ class InfoPanel:
         self.status.content = text
 
     def show_errors(
-        self, errors: PoseErrors | None, *, s_est: float | None = None, note: str = ""
+        self,
+        errors: PoseErrors | None,
+        *,
+        s_est: float | None = None,
+        s_est_robust: float | None = None,
+        note: str = "",
     ) -> None:
-        self.errors.content = errors_markdown(errors, s_est=s_est)
+        self.errors.content = errors_markdown(errors, s_est=s_est, s_est_robust=s_est_robust)
         self.estimate.content = note
