@@ -668,7 +668,11 @@ class ClientSession:
             f"frame after {first:.0f} ms · {len(job.frames)} frames"
         )
         whole_lift = job.request.settings is not None and not job.request.settings.early_lift_end
-        story = trial_story(job.snapshot(), out.result)
+        frames = job.snapshot()
+        story = trial_story(frames, out.result)
+        # every phase on the timeline, even when the replay paused (first contact) before the
+        # trial had simulated them
+        self.trial_panel.show_phases(phase_starts(frames), len(frames), max(self.player.index, 0))
         self.trial_panel.finished(
             out.outcome,
             out.reason,

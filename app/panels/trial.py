@@ -208,6 +208,13 @@ class TrialPanel:
         self.timeline.disabled = n <= 1
         self.play_button.disabled = n <= 1
 
+    def show_phases(self, starts: list[tuple[int, str]], n: int, index: int) -> None:
+        """The timeline's length, phase marks and strip for the whole trial (once it ended)."""
+        self.timeline.max = max(n - 1, 1)
+        self.timeline.disabled = n <= 1
+        self.play_button.disabled = n <= 1
+        self._set_marks(starts, n, index)
+
     def _set_marks(self, starts: list[tuple[int, str]], n: int, index: int) -> None:
         """Phase marks on the timeline (once per phase list) and the phase strip below it."""
         self.phase_marks.content = phase_marks_html(starts, n, index)
