@@ -641,7 +641,12 @@ def test_charts_open_expanded_and_answer_without_console_errors(demo_server, bro
             assert box is not None and box["width"] > 300 and box["height"] > 200  # expanded
             worst = page.get_by_role("combobox", name="Worst cases")
             assert worst.count() == 1
-            time.sleep(2)
+            # new figures while plotly still lays out the previous ones (selection changes,
+            # rows arriving): the case that made plotly.js throw
+            for k in range(3):
+                _choose(page, "Gripper", ("franka", "robotiq_3f", "robotiq_2f_85")[k])
+                time.sleep(0.3)
+            time.sleep(3)
             _shoot(page, tmp_path / f"charts-{w}x{h}.png")
             assert not errors, errors
         finally:

@@ -30,6 +30,23 @@ __all__ = [
 _PICK_NONE = "(choose an instance)"
 
 
+def _fixed_margins(fig: go.Figure, *, legend_below: bool = False) -> go.Figure:
+    """No automatic margins: plotly.js re-plots a figure whose legend or axis labels push its
+    margins, asynchronously, and a figure replaced (new rows arrived) before that redraw makes
+    it throw ``_redrawFromAutoMarginCount`` in the page. Margins fixed, legend placed inside
+    them (below the plot or above it)."""
+    fig.update_layout(margin_autoexpand=False)
+    fig.update_xaxes(automargin=False)
+    fig.update_yaxes(automargin=False)
+    if legend_below:
+        fig.update_layout(legend={"orientation": "h", "x": 0, "y": -0.12, "yanchor": "top"})
+    else:
+        fig.update_layout(
+            legend={"orientation": "h", "x": 0, "y": 1.0, "yanchor": "bottom", "font": {"size": 10}}
+        )
+    return fig
+
+
 def _empty(title: str, why: str) -> go.Figure:
     fig = go.Figure()
     fig.update_layout(
@@ -40,7 +57,7 @@ def _empty(title: str, why: str) -> go.Figure:
         margin={"t": 50, "l": 40, "r": 10, "b": 30},
     )
     fig.add_annotation(text=why, showarrow=False, x=0.5, y=0.5, xref="paper", yref="paper")
-    return fig
+    return _fixed_margins(fig)
 
 
 _STAGE_LABELS = {
@@ -74,17 +91,16 @@ def outcome_breakdown_figure(df: pd.DataFrame, *, obj_id: int, gripper: str) -> 
             hovertemplate=f"{o}: %{{y:.2f}} of the trials (%{{text}})<extra></extra>",
         )
     fig.update_layout(
-        title={"text": title, "font": {"size": 13}},
+        title={"text": title, "font": {"size": 13}, "y": 0.97},
         barmode="stack",
-        height=320,
-        margin={"t": 50, "l": 55, "r": 10, "b": 60},
+        height=340,
+        margin={"t": 85, "l": 60, "r": 10, "b": 75},
         xaxis_title="stage (where the grasp was executed)",
         yaxis_title="share of trials",
         yaxis_tickformat=".2f",
         yaxis_range=[0, 1],
-        legend={"font": {"size": 10}},
     )
-    return fig
+    return _fixed_margins(fig)
 
 
 def s_est_figure(
@@ -100,9 +116,11 @@ def s_est_figure(
     if df is None or df.empty or not df["stage"].isin(["gt", "est"]).any():
         return _empty(title, "needs gt and est trials (a store, or evaluations)")
     table = metrics.s_est_table(df)
-    return figures.s_est_error_grid_figure(
+    fig = figures.s_est_error_grid_figure(
         table, gripper=gripper, condition=condition, highlight=highlight
     )
+    fig.update_layout(margin={"t": 70, "l": 55, "r": 10, "b": 75})
+    return _fixed_margins(fig, legend_below=True)
 
 
 def s_gen_figure(df: pd.DataFrame, *, obj_id: int) -> go.Figure:
@@ -127,16 +145,15 @@ def s_gen_figure(df: pd.DataFrame, *, obj_id: int) -> go.Figure:
             hovertemplate="%{x}: S_gen %{y:.2f}<extra></extra>",
         )
     fig.update_layout(
-        title={"text": title, "font": {"size": 13}},
-        height=320,
-        margin={"t": 50, "l": 55, "r": 10, "b": 90},
+        title={"text": title, "font": {"size": 13}, "y": 0.97},
+        height=340,
+        margin={"t": 85, "l": 60, "r": 10, "b": 110},
         yaxis_range=[0, 1.1],
         yaxis_tickformat=".2f",
         xaxis_title="gripper",
         yaxis_title="S_gen (share of candidates that hold)",
-        legend={"font": {"size": 10}},
     )
-    return fig
+    return _fixed_margins(fig)
 
 
 def worst_by_s_est(
