@@ -56,3 +56,23 @@ def test_trial_throughput_table_without_the_floor() -> None:
     [franka, total] = tt.agreement_table([_pair("franka", ["success"], ["success"], None)])
     assert franka["fast_vs_ref"] == 1.0 and math.isnan(franka["ref_vs_shifted_ref"])
     assert franka["within_1_point"] is None and total["group"] == "all"
+
+
+def test_trial_profile_splits_a_real_trial_and_restores_pybullet(capsys, monkeypatch, tmp_path):
+    """The profiled run gives the plain run's outcomes, its buckets add up to less than its
+    wall time, pybullet is unwrapped afterwards, and the report names the target (issue 15,
+    item 2)."""
+    import pybullet as pb
+
+    monkeypatch.setenv("GRASPBENCH_CACHE", str(tmp_path / "gbcache"))
+    tp = _load("trial_profile")
+    step = pb.stepSimulation
+    r = tp.profile_pair(6, "franka", 6, tp.DATA / "grippers" / "burg_toolkit")
+    assert pb.stepSimulation is step
+    assert r["n"] == 6 and r["same_outcomes"] == 6
+    p = r["profiled"]
+    assert p["step"] > 0 and sum(p.get(b, 0.0) for b in tp.BUCKETS) < p["wall"]
+    assert p["closest_penetration"] > 0  # every trial checks its approach
+    tp.report([r])
+    out = capsys.readouterr().out
+    assert "franka" in out and "trials/s/core (target 20" in out
