@@ -4,7 +4,8 @@ For each real object (YCB-V obj 2 cracker box, 6 tuna fish can, 14 mug by defaul
 the nine real grippers, ``--n`` antipodal grasps (seed 0, as ``trial_throughput.py``) are run
 with the fast protocol twice, alternating grasp by grasp in one process:
 
-- **plain**: nothing measured but the trial's own wall time and ``step_time_s``: trials/s/core;
+- **plain**: nothing measured but the trial's CPU time (``time.process_time``: trials/s/core
+  on a shared machine), wall time and ``step_time_s``;
 - **profiled**: every ``pybullet`` function wrapped with a timer (``getClosestPoints`` split by
   what it asks: the approach's penetration checks at 0 m, the touching checks at
   ``contact_distance_m``, the 'near' query at ``far_from_object_m``), and the contact points of
@@ -129,7 +130,9 @@ def profile_pair(oid: int, name: str, n: int, grippers_dir: Path) -> dict[str, A
     outcomes: list[tuple[str, str]] = []
     for i in range(len(grasps)):
         args = (spec, mesh, np.eye(4), grasps.T_o2g[i], grasps.width_m[i])
+        t = time.process_time()
         r = run_trial(*args, settings=settings)
+        plain["cpu"] += time.process_time() - t
         plain["wall"] += r.wall_time_s
         plain["step"] += r.step_time_s
         plain["steps"] += r.n_steps
@@ -187,7 +190,7 @@ def report(results: list[dict[str, Any]]) -> None:
     for group in [k for k in per if k != "all"] + ["all"]:
         g = per[group]
         n = g["n"]
-        rate = n / g["wall"]
+        rate = n / g["cpu"]
         ms = _breakdown(g)
         closest = ms["closest_penetration"] + ms["closest_touching"] + ms["closest_near"]
         split = (
@@ -217,8 +220,8 @@ def report(results: list[dict[str, Any]]) -> None:
             reasons.append(f"  {group:<15}(profiled and plain outcomes differ on {n - g['same']})")
     a = per["all"]
     print(
-        f"\nall: {a['n'] / a['wall']:.2f} trials/s/core (target {TARGET_TRIALS_PER_S:g}: "
-        + ("PASS" if a["n"] / a["wall"] >= TARGET_TRIALS_PER_S else "MISS")
+        f"\nall: {a['n'] / a['cpu']:.2f} trials/s/core (target {TARGET_TRIALS_PER_S:g}: "
+        + ("PASS" if a["n"] / a["cpu"] >= TARGET_TRIALS_PER_S else "MISS")
         + f"); stepSimulation {a['step'] / a['wall']:.0%} of the plain wall time"
     )
     if reasons:
@@ -298,7 +301,8 @@ def main() -> None:
                 p = r["plain"]
                 print(
                     f"  obj {r['obj']:2d} {r['gripper']:15s} n={r['n']:3d} "
-                    f"{r['n'] / p['wall']:6.2f} trials/s, {p['step'] / p['wall']:4.0%} stepping",
+                    f"{r['n'] / p['cpu']:6.2f} trials/s/core, "
+                    f"{p['step'] / p['wall']:4.0%} stepping",
                     flush=True,
                 )
     report(results)
