@@ -110,6 +110,10 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+NEAR_QUERY_RADII_M = (0.01, 0.05)
+"""``near_query="staged"``: the radii (m) asked before ``far_from_object_m`` (most targets have a
+gripper part within a centimetre of the object; a query's cost grows with its radius)."""
+
 Outcome = TrialOutcomeName
 OUTCOMES = TRIAL_OUTCOMES
 """Trial outcomes (:data:`graspbench_core.vocabulary.TRIAL_OUTCOMES`)."""
@@ -200,6 +204,11 @@ class TrialSettings:
     robust_turn_deg: float = tol.robust_turn_deg
     """Library stage, knife-edge check: ... and turned this far about its approach axis (0: not).
     """
+    near_query: Literal["staged", "single"] = "staged"
+    """How the trial asks whether the gripper at the target is within ``far_from_object_m`` of
+    the object, and how near: ``staged`` (within 1 cm, then 5 cm, then ``far_from_object_m``,
+    stopping at the first answer) or ``single`` (one query at ``far_from_object_m``, as before
+    issue 15). Same answer, same trial (``tests/test_trial.py``); staged is cheaper."""
 
     def __post_init__(self) -> None:
         for name in (
@@ -250,6 +259,7 @@ class TrialSettings:
             ("protocol", ("fast", "reference")),
             ("opening", ("grasp_width", "full")),
             ("success_rule", ("lifted", "held_still")),
+            ("near_query", ("staged", "single")),
         ):
             v = getattr(self, name)
             if v not in allowed:
@@ -583,6 +593,23 @@ class _Run:
         self.penetration_point_w = tuple(float(x) for x in deepest[5])
         return max(-deepest[8], 0.0), deepest[3]
 
+    def near_points(self) -> list[tuple[Any, ...]]:
+        """Gripper-object closest points within ``far_from_object_m`` (empty: nothing is that
+        close), enough to tell the nearest distance.
+
+        ``near_query="staged"`` asks within :data:`NEAR_QUERY_RADII_M` first and widens only
+        when nothing is found: the nearest distance and whether anything is within
+        ``far_from_object_m`` are the same as one query at ``far_from_object_m`` gives, at a
+        fraction of its cost (a wide query computes the distance of every link-hull pair)."""
+        radii: tuple[float, ...] = (self.s.far_from_object_m,)
+        if self.s.near_query == "staged":
+            radii = (*(r for r in NEAR_QUERY_RADII_M if r < radii[0]), radii[0])
+        for r in radii:
+            pts = pb.getClosestPoints(self.g.body, self.w.object, r, physicsClientId=self.c)
+            if pts:
+                return list(pts)
+        return []
+
     def contacts(self) -> tuple[tuple[str, tuple[float, float, float]], ...]:
         """Gripper-object contact points now, one per touching gripper link (for recordings)."""
         pts = pb.getContactPoints(self.g.body, self.w.object, physicsClientId=self.c)
@@ -724,7 +751,7 @@ class _Run:
                 # the gripper stays where it penetrates: a replay ends on the collision
                 where = f"{-d * 1000:.0f} mm before the target" if d < 0 else "at the target"
                 raise self.collision(depth, link, where)
-        near = pb.getClosestPoints(g.body, w.object, s.far_from_object_m, physicsClientId=self.c)
+        near = self.near_points()
         if not near:
             # the estimate is so far off that the fingers close on nothing (no simulation needed:
             # gravity is off, nothing can bring the object into the hand)

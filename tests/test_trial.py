@@ -518,3 +518,35 @@ def test_concurrent_decompositions_of_one_mesh_in_threads_agree(tmp_path, monkey
     assert len(out) == 8 and all(not isinstance(o, Exception) for o in out), out
     assert len({str(o) for o in out}) == 1
     assert "\nv " in "\n" + out[0].read_text()
+
+
+def test_staged_near_query_gives_the_same_trials_as_one_wide_query(ycbv_dir, grippers_dir):
+    """``near_query="staged"`` (1 cm, 5 cm, then ``far_from_object_m``) is an exact speed-up:
+    the same outcome, phase, steps, motion and reason as the single 0.5 m query (issue 15,
+    item 2), on real candidates and on targets that only the 5 cm, the 0.5 m or no query
+    reaches."""
+    from graspbench_core.trial import NEAR_QUERY_RADII_M
+
+    mug = load_object_mesh(ycbv_dir / "models" / "obj_000014.ply")
+    spec = get_gripper("franka", grippers_dir=grippers_dir)
+    grasps = sample_antipodal_grasps(mug, spec, n_candidates=10, seed=0, collision_free=True)
+    poses = list(grasps.T_o2g)
+    widths = list(grasps.width_m)
+    for dy in (0.03, 0.2, 1.0):  # beside the mug: reached at 5 cm, at 0.5 m, never
+        T = grasps.T_o2g[0].copy()
+        T[:3, 3] += dy * T[:3, 1]
+        poses.append(T)
+        widths.append(grasps.width_m[0])
+    assert NEAR_QUERY_RADII_M[-1] < TrialSettings().far_from_object_m
+
+    def key(T, w, mode):
+        r = run_trial(spec, mug, np.eye(4), T, w, settings=TrialSettings(near_query=mode))
+        d = r.displacement_m
+        return r.outcome, r.phase, r.n_steps, r.reason, d if np.isfinite(d) else None
+
+    single = [key(T, w, "single") for T, w in zip(poses, widths, strict=True)]
+    staged = [key(T, w, "staged") for T, w in zip(poses, widths, strict=True)]
+    assert staged == single
+    assert {k[0] for k in single} >= {"success", "no_contact"}
+    with pytest.raises(ValueError, match=r"TrialSettings\.near_query"):
+        TrialSettings(near_query="wide")  # type: ignore[arg-type]
