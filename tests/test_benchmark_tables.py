@@ -76,3 +76,22 @@ def test_trial_profile_splits_a_real_trial_and_restores_pybullet(capsys, monkeyp
     tp.report([r])
     out = capsys.readouterr().out
     assert "franka" in out and "trials/s/core (target 20" in out
+
+
+def test_wsg_creep_measures_the_close_and_its_second_half() -> None:
+    """Issue 15, item 5: the object's motion over the close and its second half, from frames."""
+    import numpy as np
+
+    from graspbench_core.trial import TrialFrame
+
+    wc = _load("wsg_creep")
+
+    def frame(t: float, phase: str, x_m: float, q: float) -> TrialFrame:
+        T = np.eye(4)
+        T[0, 3] = x_m
+        return TrialFrame(t, phase, np.eye(4), np.array([q]), T)
+
+    frames = [frame(0.0, "approach", 0.0, 0.05), frame(0.1, "close", 0.0, 0.05)]
+    frames += [frame(0.1 + k * 0.5, "close", 0.002 + 0.001 * (k >= 3), 0.03) for k in range(1, 5)]
+    whole, late, jaw = wc.creep_mm(frames, 2.0)
+    assert whole == pytest.approx(3.0) and late == pytest.approx(1.0) and jaw == 0.0
