@@ -6,6 +6,8 @@ viser 1.1.1 reports no plotly click events to Python, so choosing an instance go
 
 from __future__ import annotations
 
+import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -28,6 +30,8 @@ __all__ = [
 ]
 
 _PICK_NONE = "(choose an instance)"
+MIN_REDRAW_INTERVAL_S = 1.0
+"""A plot gets a new figure at most this often (see :meth:`PlotsPanel._redraw`)."""
 
 
 def _fixed_margins(fig: go.Figure, *, legend_below: bool = False) -> go.Figure:
@@ -216,6 +220,9 @@ class PlotsPanel:
                 first.get("s_gen", (None, _empty("S_gen", "loading")))[1], aspect=1.3
             )
         self._sig = {k: sig for k, (sig, _) in first.items()}
+        self._sent_at: dict[str, float] = dict.fromkeys(first, time.monotonic())
+        self._redraw_lock = threading.RLock()
+        self._timer: threading.Timer | None = None
         try:  # placement is cosmetic: charts on the left, open (the user asked for them)
             self.panel.dock_left()
             self.panel.set_width(460)
@@ -290,11 +297,28 @@ class PlotsPanel:
         return {k: (sig, draw()) for k, (sig, draw) in self._charts(df, r).items()}
 
     def _redraw(self) -> None:
-        if self._last is None:
-            return
-        df, r = self._last
-        handles = {"s_est": self.s_est, "outcomes": self.outcomes, "s_gen": self.s_gen}
-        for name, (sig, draw) in self._charts(df, r).items():
-            if self._sig.get(name) != sig:
+        """Send the charts whose inputs changed, each at most once per
+        :data:`MIN_REDRAW_INTERVAL_S` (a later change waits and the newest is sent): two
+        figures for one plot in one message batch make viser's client purge a plot plotly.js is
+        still finishing, which throws ``_redrawFromAutoMarginCount`` in the page."""
+        with self._redraw_lock:
+            if self._last is None:
+                return
+            df, r = self._last
+            handles = {"s_est": self.s_est, "outcomes": self.outcomes, "s_gen": self.s_gen}
+            now = time.monotonic()
+            wait = 0.0
+            for name, (sig, draw) in self._charts(df, r).items():
+                if self._sig.get(name) == sig:
+                    continue
+                left = self._sent_at.get(name, -1e9) + MIN_REDRAW_INTERVAL_S - now
+                if left > 0:
+                    wait = max(wait, left)
+                    continue
                 handles[name].figure = draw()
                 self._sig[name] = sig
+                self._sent_at[name] = now
+            if wait > 0 and (self._timer is None or not self._timer.is_alive()):
+                self._timer = threading.Timer(wait + 0.01, self._redraw)
+                self._timer.daemon = True
+                self._timer.start()
