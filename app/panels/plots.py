@@ -205,6 +205,12 @@ class PlotsPanel:
         # plotly still lays it out makes plotly.js throw ("_redrawFromAutoMarginCount")
         first = self._figures(df, resolved) if resolved is not None else {}
         self.panel = gui.add_panel()
+        try:  # placement is cosmetic: charts on the left, open (the user asked for them);
+            # placed before the plots exist, so no plot is re-laid out (purged) mid-draw
+            self.panel.dock_left()
+            self.panel.set_width(460)
+        except Exception:
+            pass
         with self.panel.add_tab("Charts"):
             self.source = gui.add_markdown("")
             self.worst = gui.add_dropdown(
@@ -223,11 +229,6 @@ class PlotsPanel:
         self._sent_at: dict[str, float] = dict.fromkeys(first, time.monotonic())
         self._redraw_lock = threading.RLock()
         self._timer: threading.Timer | None = None
-        try:  # placement is cosmetic: charts on the left, open (the user asked for them)
-            self.panel.dock_left()
-            self.panel.set_width(460)
-        except Exception:
-            pass
         self.worst.on_update(self._picked)
         self._last: tuple[Any, ...] | None = None
 
