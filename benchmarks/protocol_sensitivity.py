@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from ycbv_slice import DATA, write_slice_config
 
 from graspbench_core.config import load_config
 from graspbench_core.metrics import s_est_table, s_gen_table
@@ -42,7 +43,6 @@ from graspbench_core.runner import run_experiment
 from graspbench_core.statistics import bootstrap_mean_ci, paired_comparison, s_est_ci_table
 from graspbench_core.store import ResultsStore
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 VARIANTS: dict[str, tuple[str, str]] = {
     "default": ("", "the paper's definitions (graspbench's defaults)"),
     "collision_free": ("[sampling]\ncollision_free = true\n", "collision-free candidates"),
@@ -56,44 +56,20 @@ DERIVED = {"missing_skip"}
 
 
 def _config(folder: Path, name: str, *, objects: list[int], grippers: list[str], n: int) -> Path:
-    ycbv = DATA / "ycbv"
     extra = VARIANTS[name][0]
-    sampling = f"[sampling]\nn_candidates = {n}\nseed = 0\n"
+    sampling_extra = ""
     if extra.startswith("[sampling]"):
-        sampling += extra.split("\n", 1)[1]
-        extra = ""
-    path = folder / f"{name}.toml"
-    path.write_text(
-        f"""
-objects = {objects}
-grippers = {grippers}
-gripper_assets = "{DATA / "grippers" / "burg_toolkit"}"
-conditions = ["gt->gt"]
-
-[dataset]
-root = "{ycbv}"
-split = "test"
-
-[mesh_sources]
-gt = "{ycbv / "models"}"
-
-[[estimators]]
-name = "gdrnpp"
-mesh = "gt"
-results = "{DATA / "pose_results" / "gdrnppso_ycbv-test.csv"}"
-
-[[estimators]]
-name = "zs6d"
-mesh = "gt"
-results = "{DATA / "pose_results" / "zs6d_ycbv-test.csv"}"
-
-{sampling}
-{extra}
-[output]
-store = "{folder / name}"
-"""
+        sampling_extra, extra = extra.split("\n", 1)[1], ""
+    return write_slice_config(
+        folder / f"{name}.toml",
+        objects=objects,
+        grippers=grippers,
+        n_candidates=n,
+        store=folder / name,
+        estimators=(("gdrnpp", "gdrnppso_ycbv-test.csv"), ("zs6d", "zs6d_ycbv-test.csv")),
+        sampling_extra=sampling_extra,
+        extra=extra,
     )
-    return path
 
 
 def _skip_missed(rows: pd.DataFrame) -> pd.DataFrame:

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from ycbv_slice import REAL_ESTIMATORS, write_slice_config
 
 from graspbench_core.config import load_config
 from graspbench_core.metrics import robust_share_table, s_est_readings
@@ -31,42 +32,18 @@ from graspbench_core.statistics import bootstrap_mean_ci
 from graspbench_core.store import ResultsStore
 from graspbench_core.trial import TrialSettings
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-ESTIMATORS = (("gdrnppso", "gdrnppso_ycbv-test.csv"), ("zs6d", "zs6d_ycbv-test.csv"))
+ESTIMATORS = REAL_ESTIMATORS
 
 
 def _config(folder: Path, objects: list[int], grippers: list[str], n: int) -> Path:
-    ycbv = DATA / "ycbv"
-    est = "".join(
-        f'[[estimators]]\nname = "{name}"\nmesh = "gt"\n'
-        f'results = "{DATA / "pose_results" / file}"\n\n'
-        for name, file in ESTIMATORS
+    return write_slice_config(
+        folder / "robust.toml",
+        objects=objects,
+        grippers=grippers,
+        n_candidates=n,
+        store=folder / "store",
+        estimators=ESTIMATORS,
     )
-    cfg = folder / "robust.toml"
-    cfg.write_text(
-        f"""
-objects = {objects}
-grippers = {grippers}
-gripper_assets = "{DATA / "grippers" / "burg_toolkit"}"
-conditions = ["gt->gt"]
-
-[dataset]
-root = "{ycbv}"
-split = "test"
-
-[mesh_sources]
-gt = "{ycbv / "models"}"
-
-{est}
-[sampling]
-n_candidates = {n}
-seed = 0
-
-[output]
-store = "{folder / "store"}"
-"""
-    )
-    return cfg
 
 
 def main() -> None:

@@ -29,15 +29,14 @@ import tempfile
 import time
 from pathlib import Path
 
+from ycbv_slice import DATA, write_slice_config
+
 from graspbench_core.config import config_hash, load_config
 from graspbench_core.figures import all_figures
 from graspbench_core.grippers import GRIPPER_NAMES
 from graspbench_core.results_schema import synthetic_rows
 from graspbench_core.runner import run_experiment
 from graspbench_core.store import ResultsStore
-
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-
 
 SHARED_ESTIMATORS = (
     ("gdrnppso", "gdrnppso_ycbv-test.csv"),
@@ -55,37 +54,14 @@ def _config(
     n: int,
     estimators: tuple[tuple[str, str], ...] = (("gdrnppso", "gdrnppso_ycbv-test.csv"),),
 ) -> Path:
-    ycbv = DATA / "ycbv"
-    est = "".join(
-        f'[[estimators]]\nname = "{name}"\nmesh = "gt"\n'
-        f'results = "{DATA / "pose_results" / file}"\n\n'
-        for name, file in estimators
+    return write_slice_config(
+        folder / "bench.toml",
+        objects=objects,
+        grippers=grippers,
+        n_candidates=n,
+        store=folder / "store",
+        estimators=estimators,
     )
-    cfg = folder / "bench.toml"
-    cfg.write_text(
-        f"""
-objects = {objects}
-grippers = {grippers}
-gripper_assets = "{DATA / "grippers" / "burg_toolkit"}"
-conditions = ["gt->gt"]
-
-[dataset]
-root = "{ycbv}"
-split = "test"
-
-[mesh_sources]
-gt = "{ycbv / "models"}"
-
-{est}
-[sampling]
-n_candidates = {n}
-seed = 0
-
-[output]
-store = "{folder / "store"}"
-"""
-    )
-    return cfg
 
 
 def _run(
