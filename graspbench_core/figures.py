@@ -522,10 +522,7 @@ def s_est_scatter_figure(
         return _empty_figure(title, "no S_est values for this selection")
     x = sub[metric].to_numpy(dtype=float)
     y = sub["s_est"].to_numpy(dtype=float)
-    keep = np.isfinite(x)
-    rho = float("nan")
-    if keep.sum() >= 3 and np.ptp(x[keep]) > 0 and np.ptp(y[keep]) > 0:
-        rho = float(stats.spearmanr(x[keep], y[keep]).statistic)
+    rho, n_finite = _spearman_rho(x, y)
     fig = go.Figure()
     ids = sub[list(INSTANCE_KEYS)].to_numpy()
     for sym in (False, True):
@@ -548,13 +545,25 @@ def s_est_scatter_figure(
         mask = (ids == np.asarray(highlight)).all(axis=1)
         fig.add_trace(_selected_ring(x[mask], y[mask], hoverinfo="skip"))
     fig.update_layout(
-        title=f"{title}: Spearman ρ = {rho:.2f} (n={int(keep.sum())})",
+        title=f"{title}: Spearman ρ = {rho:.2f} (n={n_finite})",
         xaxis_title=label,
         yaxis_title="S_est",
         yaxis_range=[-0.05, 1.05],
         height=380,
     )
     return fig
+
+
+def _spearman_rho(x: np.ndarray, y: np.ndarray) -> tuple[float, int]:
+    """Spearman's rho of ``y`` against ``x`` over the finite ``x``, and how many those are.
+
+    NaN with fewer than three points or when either side is constant (rho is undefined).
+    """
+    keep = np.isfinite(x)
+    n = int(keep.sum())
+    if n >= 3 and np.ptp(x[keep]) > 0 and np.ptp(y[keep]) > 0:
+        return float(stats.spearmanr(x[keep], y[keep]).statistic), n
+    return float("nan"), n
 
 
 def _selected_ring(x: np.ndarray, y: np.ndarray, **kwargs: object) -> go.Scatter:
@@ -589,15 +598,8 @@ def s_est_error_grid_figure(
     if sub.empty:
         return _empty_figure(title, "no S_est values for this gripper and condition yet")
     metrics_ = list(POSE_ERROR_LABELS)
-    rhos = []
-    for m in metrics_:
-        x = sub[m].to_numpy(dtype=float)
-        y = sub["s_est"].to_numpy(dtype=float)
-        ok = np.isfinite(x)
-        rho = float("nan")
-        if ok.sum() >= 3 and np.ptp(x[ok]) > 0 and np.ptp(y[ok]) > 0:
-            rho = float(stats.spearmanr(x[ok], y[ok]).statistic)
-        rhos.append((rho, int(ok.sum())))
+    y_all = sub["s_est"].to_numpy(dtype=float)
+    rhos = [_spearman_rho(sub[m].to_numpy(dtype=float), y_all) for m in metrics_]
     fig = make_subplots(
         rows=3,
         cols=2,
