@@ -33,7 +33,7 @@ from graspbench_core.demo.reconstructions import METHODS
 from graspbench_core.grasps import GraspSet, reuse_problem, store_candidates_path
 from graspbench_core.grippers import GRIPPER_NAMES, GripperSpec, get_gripper
 from graspbench_core.meshes import load_object_mesh
-from graspbench_core.pose_errors import ModelErrorContext, PoseErrors, compute_pose_errors
+from graspbench_core.pose_errors import ModelErrorContext, PoseErrors, compute_pose_errors, te
 
 __all__ = [
     "DISPLAY_MAX_FACES",
@@ -613,7 +613,7 @@ class WorstCases:
                     if est is None:
                         out.append((float("inf"), inst, "missed"))
                         continue
-                    te_mm = float(np.linalg.norm(est.T_c2o[:3, 3] - inst.T_c2o_gt[:3, 3]) * 1e3)
+                    te_mm = te(1e3 * est.T_c2o[:3, 3], 1e3 * inst.T_c2o_gt[:3, 3])
                     out.append((te_mm, inst, f"te {te_mm:.0f} mm"))
             out.sort(key=lambda x: -x[0])
             labels = [

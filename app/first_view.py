@@ -16,8 +16,9 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
 import pandas as pd
+
+from graspbench_core.pose_errors import te
 
 from .background import background_evaluations
 from .data import InspectorData
@@ -126,7 +127,7 @@ def scout_candidates(data: InspectorData, *, limit: int = SCOUT_LIMIT) -> list[S
                 e = data.estimate_for(name, inst)
                 if e is None:
                     continue
-                te_mm = float(np.linalg.norm(e.T_c2o[:3, 3] - inst.T_c2o_gt[:3, 3]) * 1e3)
+                te_mm = te(1e3 * e.T_c2o[:3, 3], 1e3 * inst.T_c2o_gt[:3, 3])
                 if not math.isfinite(te_mm) or te_mm <= 0:
                     continue
                 sel = Selection(
