@@ -9,15 +9,21 @@ stalled by then, the driver's travel there is printed: what moves then is creep)
 reference's outcome agreement with itself on the grasps shifted 1 um along their closing axis.
 
     .venv/bin/python benchmarks/wsg_creep.py --n 30 [--opening full]
+    .venv/bin/python benchmarks/wsg_creep.py --variant soft_pads   # a contact_variants.py change
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import sys
 from pathlib import Path
 
 import numpy as np
 import trimesh
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from contact_variants import VARIANTS, applied
 
 from graspbench_core.grippers import get_gripper
 from graspbench_core.transforms import make_transform
@@ -51,7 +57,12 @@ def main() -> None:
     ap.add_argument("--gripper", default="wsg_50")
     ap.add_argument("--opening", choices=("grasp_width", "full"), default="grasp_width")
     ap.add_argument("--grippers-dir", type=Path, default=DATA / "grippers" / "burg_toolkit")
+    ap.add_argument("--variant", choices=VARIANTS, help="a contact_variants.py change")
+    ap.add_argument("--stiffness", type=float, default=3e4, help="soft_pads: N/m")
+    ap.add_argument("--damping", type=float, default=300.0, help="soft_pads: N s/m")
     args = ap.parse_args()
+    stack = contextlib.ExitStack()
+    stack.enter_context(applied(args.variant, stiffness=args.stiffness, damping=args.damping))
     spec = get_gripper(args.gripper, grippers_dir=args.grippers_dir)
     width = 0.6 * spec.max_width_m
     box = trimesh.creation.box(extents=[width, 0.05, 0.08])
@@ -83,7 +94,8 @@ def main() -> None:
         ("second half", late),
     ):
         print(
-            f"{args.gripper}, {args.n} grasps, object motion over the {label}: median "
+            f"{args.gripper} ({args.variant or 'today'}), {args.n} grasps, object motion over "
+            f"the {label}: median "
             f"{np.median(v):.2f} mm, p90 {np.percentile(v, 90):.2f} mm, max {np.max(v):.2f} mm"
         )
     print(f"reference vs itself (1 um shift): {same}/{args.n} same outcome")
