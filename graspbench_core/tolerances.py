@@ -67,6 +67,11 @@ class Tolerances:
     """Trial: a gripper at the target pose with no part within this of the object closes on
     nothing -> ``no_contact`` without simulating the close (metres)."""
 
+    dropped_clearance_m: float = 0.02
+    """Fast trial, during the lift and the hold: an object with no part of the gripper within
+    this is dropped for good (it falls away from a gripper that only rises or stays still) and
+    the trial ends ``slipped`` at once (metres; free fall covers it in 64 ms)."""
+
     explode_speed_m_s: float = 20.0
     """Trial: an object faster than this is a physics blow-up -> ``error`` (m/s)."""
 

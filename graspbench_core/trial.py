@@ -163,6 +163,15 @@ class TrialSettings:
     """Fast protocol: the window of the at-rest test (two consecutive windows of mean poses)."""
     lost_check_every_steps: int = 3
     """Fast protocol: how often (steps) the lift and hold look for a lost object."""
+    early_drop: Literal["clear_of_gripper", "fewer_than_two_fingers"] = "clear_of_gripper"
+    """Fast protocol: what ends the lift or the hold early as ``slipped``: no part of the
+    gripper within ``dropped_clearance_m`` of the object (default: lost for good), or fewer
+    than two fingers touching it (before issue 15: a three-finger hand whose object slides
+    and is held again by the end was called ``slipped`` where the reference, judged only at
+    the end, says ``success``)."""
+    dropped_clearance_m: float = tol.dropped_clearance_m
+    """Fast protocol, ``early_drop="clear_of_gripper"``: see
+    :attr:`~graspbench_core.tolerances.Tolerances.dropped_clearance_m`."""
     record_rate_hz: float = 60.0
     """Sampling rate of recordings (every phase change and the end add one sample each)."""
     protocol: Literal["fast", "reference"] = "fast"
@@ -229,6 +238,7 @@ class TrialSettings:
             "rest_speed_m_s",
             "rest_turn_rate_rad_s",
             "stall_speed_fraction",
+            "dropped_clearance_m",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -260,6 +270,7 @@ class TrialSettings:
             ("opening", ("grasp_width", "full")),
             ("success_rule", ("lifted", "held_still")),
             ("near_query", ("staged", "single")),
+            ("early_drop", ("clear_of_gripper", "fewer_than_two_fingers")),
         ):
             v = getattr(self, name)
             if v not in allowed:
@@ -659,10 +670,42 @@ class _Run:
         ``success_rule="held_still"``) it moved or turned in the hand beyond the limits."""
         n = len(self.touching())
         self.n_fingers = n
-        d, r = self.drift()
-        moved = f"it moved {d * 1000:.0f} mm and turned {r:.0f} deg in the hand since closing"
         if n < 2:
+            moved = self._moved()
             return f"object dropped during the {self.phase}: {_fingers(n)} touch it; {moved}"
+        return self._beyond_held_still()
+
+    def gone(self) -> str:
+        """Fast protocol, while the lift and the hold run: why the object is lost for good
+        ('' while it may still be held at their end, where :meth:`lost` judges): no part of
+        the gripper within ``dropped_clearance_m`` of it (it falls away from a gripper that
+        only rises or stays still, so it cannot be caught again), or with
+        ``success_rule="held_still"`` it moved or turned in the hand beyond the limits.
+
+        Fewer than two touching fingers is not enough mid-lift: an object sliding in a
+        three-finger hand loses a finger for a moment and is held again by the end, which the
+        reference protocol (judged only then) counts as a success."""
+        if self.s.early_drop == "fewer_than_two_fingers":
+            return self.lost()
+        near = pb.getClosestPoints(
+            self.g.body, self.w.object, self.s.dropped_clearance_m, physicsClientId=self.c
+        )
+        if not near:
+            self.n_fingers = 0
+            return (
+                f"object dropped during the {self.phase}: no part of the gripper within "
+                f"{self.s.dropped_clearance_m * 1000:g} mm of it; {self._moved()}"
+            )
+        return self._beyond_held_still()
+
+    def _moved(self) -> str:
+        d, r = self.drift()
+        return f"it moved {d * 1000:.0f} mm and turned {r:.0f} deg in the hand since closing"
+
+    def _beyond_held_still(self) -> str:
+        """With ``success_rule="held_still"``: why the object moved or turned in the hand beyond
+        the limits since closing ('' within them, and always with ``"lifted"``)."""
+        d, r = self.drift()
         if self.s.success_rule == "held_still":
             if d > self.s.slip_translation_m:
                 return (
@@ -842,7 +885,7 @@ class _Run:
 
     def _maybe_lost(self, i: int) -> None:
         if self.fast and i % self.s.lost_check_every_steps == 0:
-            why = self.lost()
+            why = self.gone()
             if why:
                 raise _TrialEnd("slipped", why)
 

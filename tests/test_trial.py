@@ -550,3 +550,37 @@ def test_staged_near_query_gives_the_same_trials_as_one_wide_query(ycbv_dir, gri
     assert {k[0] for k in single} >= {"success", "no_contact"}
     with pytest.raises(ValueError, match=r"TrialSettings\.near_query"):
         TrialSettings(near_query="wide")  # type: ignore[arg-type]
+
+
+def test_a_can_sliding_in_a_three_finger_hand_is_judged_at_the_end_as_the_reference_does(
+    ycbv_dir, grippers_dir
+):
+    """Issue 15, item 3: the Robotiq 3F lets the tuna can slide ~30 mm during the lift, one
+    finger losing it for a moment, and holds it again by the end. The reference protocol
+    (judged only at the end) says ``success``; the fast one used to stop at the first moment
+    under two fingers (``early_drop="fewer_than_two_fingers"``) and say ``slipped``. It now
+    stops early only when the object is clear of the gripper, which a real drop reaches in a
+    few steps."""
+    can = load_object_mesh(ycbv_dir / "models" / "obj_000006.ply")
+    spec = get_gripper("robotiq_3f", grippers_dir=grippers_dir)
+    grasps = sample_antipodal_grasps(can, spec, n_candidates=100, seed=0, mesh_units="m")
+
+    def run(i, settings):
+        return run_trial(
+            spec, can, np.eye(4), grasps.T_o2g[i], grasps.width_m[i], settings=settings
+        )
+
+    before = TrialSettings(early_drop="fewer_than_two_fingers")
+    # grasp 1: slides, is held again
+    old, new, ref = run(1, before), run(1, TrialSettings()), run(1, reference_settings())
+    assert (old.outcome, new.outcome, ref.outcome) == ("slipped", "success", "success")
+    assert "touch it" in old.reason and new.displacement_m > 0.02  # it did slide in the hand
+    # grasp 5: a real drop, called early by both rules and at the end by the reference
+    old, new, ref = run(5, before), run(5, TrialSettings()), run(5, reference_settings())
+    assert old.outcome == new.outcome == ref.outcome == "slipped"
+    assert "no part of the gripper within 20 mm" in new.reason
+    assert new.n_steps < ref.n_steps / 3
+    with pytest.raises(ValueError, match=r"TrialSettings\.early_drop"):
+        TrialSettings(early_drop="never")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"TrialSettings\.dropped_clearance_m"):
+        TrialSettings(dropped_clearance_m=0.0)
