@@ -182,7 +182,10 @@ def agreement_table(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "fast_vs_ref": agree,
                 "ref_vs_shifted_ref": floor,
                 "difference": diff,
-                "within_1_point": None if np.isnan(diff) else bool(abs(diff) <= TARGET_FLOOR_GAP),
+                # counts over the same n: 3 of 300 is exactly 1 point, not a rounding error over
+                "within_1_point": None
+                if np.isnan(diff)
+                else bool(abs(diff) <= TARGET_FLOOR_GAP + 1e-9),
             }
         )
     return rows
