@@ -687,6 +687,10 @@ class _Run:
         reference protocol (judged only then) counts as a success."""
         if self.s.early_drop == "fewer_than_two_fingers":
             return self.lost()
+        # two touching fingers settle it with the narrow query the end's judgement uses; the
+        # wider one (dearer: more link-hull pairs in reach) only runs when they do not
+        if len(self.touching()) >= 2:
+            return self._beyond_held_still()
         near = pb.getClosestPoints(
             self.g.body, self.w.object, self.s.dropped_clearance_m, physicsClientId=self.c
         )
