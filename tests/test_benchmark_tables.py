@@ -1,4 +1,4 @@
-"""The benchmarks' table functions on tiny hand-made inputs (issue 15, item 3)."""
+"""The benchmarks' table functions on tiny hand-made inputs (issue 15, items 3 and 5)."""
 
 from __future__ import annotations
 
@@ -95,3 +95,31 @@ def test_wsg_creep_measures_the_close_and_its_second_half() -> None:
     frames += [frame(0.1 + k * 0.5, "close", 0.002 + 0.001 * (k >= 3), 0.03) for k in range(1, 5)]
     whole, late, jaw = wc.creep_mm(frames, 2.0)
     assert whole == pytest.approx(3.0) and late == pytest.approx(1.0) and jaw == 0.0
+
+
+def test_contact_variants_summary_counts_floors_agreement_and_robust_grasps() -> None:
+    """Issue 15, item 5: ``contact_variants.summary`` on a hand-made pair (4 grasps)."""
+    cv = _load("contact_variants")
+    s, f = "success", "slipped"
+    pair = {
+        "obj": 6,
+        "gripper": "franka",
+        "n": 4,
+        "cpu": {"today": 2.0, "rest_hold": 1.0},
+        # today: grasp 3 flips under the 1 um shift -> floor 3 of 4
+        "today": {"outcomes": [s, s, f, f], "shifted": [s, s, f, s]},
+        # the variant: every grasp reproducible, grasp 1 no longer a success
+        "rest_hold": {"outcomes": [s, f, f, f], "shifted": [s, f, f, f]},
+        "robust": [0, 1],
+    }
+    skipped = {"obj": 2, "gripper": "wsg_32", "skipped": "no candidates"}
+    rows = cv.summary([pair, skipped], ["rest_hold"])
+    assert [r["group"] for r in rows] == ["franka", "all"]
+    row = rows[0]
+    assert row["n"] == 4 and row["variant"] == "rest_hold"
+    assert row["floor_today"] == pytest.approx(0.75) and row["floor_variant"] == 1.0
+    assert row["floor_gain"] == pytest.approx(0.25)
+    assert row["agree_with_today"] == pytest.approx(0.75)  # grasp 1 changed
+    assert row["robust"] == 2 and row["robust_kept"] == pytest.approx(0.5)
+    assert row["cpu_ratio"] == pytest.approx(2.0)
+    assert rows[1] == {**row, "group": "all"}
