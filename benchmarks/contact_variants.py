@@ -36,6 +36,7 @@ import argparse
 import collections
 import contextlib
 import multiprocessing
+import sys
 import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -46,15 +47,15 @@ import numpy as np
 import pybullet as pb
 
 import graspbench_core.trial as trial_module
-from graspbench_core.grippers import get_gripper
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling ycbv_slice
+from ycbv_slice import DATA, sample_pair
+
 from graspbench_core.grippers.pybullet_model import GripperModel
-from graspbench_core.meshes import load_object_mesh
 from graspbench_core.physics_world import PhysicsWorld
 from graspbench_core.protocol import perturbed_poses
-from graspbench_core.sampling import sample_antipodal_grasps
 from graspbench_core.trial import TrialSettings, reference_settings, run_trial
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 VARIANTS = ("object_anchor", "soft_pads", "position_close", "rest_hold")
 SHIFT_M = 1e-6
 """The noise floor's shift along the closing axis (as ``trial_throughput.py --perturb-m``)."""
@@ -136,20 +137,14 @@ def applied(variant: str | None, *, stiffness: float, damping: float) -> Iterato
         GripperModel.slave_followers = saved_slave
 
 
-def _mesh_path(oid: int) -> Path:
-    return DATA / "ycbv" / "models" / f"obj_{oid:06d}.ply"
-
-
 def run_pair(
     oid: int, name: str, n: int, variants: list[str], grippers_dir: Path, opts: dict[str, float]
 ) -> dict[str, Any]:
     """Today's reference trial and every variant on one (object, gripper) pair."""
-    mesh = load_object_mesh(_mesh_path(oid))
-    spec = get_gripper(name, grippers_dir=grippers_dir)
-    try:
-        grasps = sample_antipodal_grasps(mesh, spec, n_candidates=n, seed=0, mesh_units="m")
-    except ValueError as exc:  # e.g. the WSG 32's 32 mm jaws on the cracker box
-        return {"obj": oid, "gripper": name, "skipped": str(exc)}
+    pair = sample_pair(oid, name, n, grippers_dir)
+    if isinstance(pair, str):
+        return {"obj": oid, "gripper": name, "skipped": pair}
+    mesh, spec, grasps = pair
     settings = reference_settings(TrialSettings())
     eye = np.eye(4)
 

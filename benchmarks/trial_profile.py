@@ -32,6 +32,7 @@ import collections
 import functools
 import inspect
 import multiprocessing
+import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -42,7 +43,10 @@ import numpy as np
 import pybullet as pb
 import trimesh
 
-from graspbench_core.grippers import GRIPPER_NAMES, get_gripper
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling ycbv_slice
+from ycbv_slice import DATA, sample_pair, ycbv_mesh_path
+
+from graspbench_core.grippers import GRIPPER_NAMES
 from graspbench_core.hull_fit import (
     cap_hull,
     distance_outside_hulls,
@@ -51,18 +55,11 @@ from graspbench_core.hull_fit import (
 )
 from graspbench_core.meshes import load_object_mesh
 from graspbench_core.physics_world import convex_decomposition
-from graspbench_core.sampling import sample_antipodal_grasps
 from graspbench_core.trial import TrialSettings, get_world, run_trial
 
-ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data"
 TARGET_TRIALS_PER_S = 20.0
 """Issue 15, item 2: the fast trial at >= 20 trials/s/core over the nine real grippers."""
 BUCKETS = ("step", "closest_penetration", "closest_touching", "closest_near", "pybullet_other")
-
-
-def _mesh_path(oid: int) -> Path:
-    return DATA / "ycbv" / "models" / f"obj_{oid:06d}.ply"
 
 
 class _Profiler:
@@ -117,12 +114,10 @@ class _Profiler:
 
 def profile_pair(oid: int, name: str, n: int, grippers_dir: Path) -> dict[str, Any]:
     """Plain and profiled fast trials, alternating, on one (object, gripper) pair."""
-    mesh = load_object_mesh(_mesh_path(oid))
-    spec = get_gripper(name, grippers_dir=grippers_dir)
-    try:
-        grasps = sample_antipodal_grasps(mesh, spec, n_candidates=n, seed=0, mesh_units="m")
-    except ValueError as exc:
-        return {"obj": oid, "gripper": name, "skipped": str(exc)}
+    pair = sample_pair(oid, name, n, grippers_dir)
+    if isinstance(pair, str):
+        return {"obj": oid, "gripper": name, "skipped": pair}
+    mesh, spec, grasps = pair
     settings = TrialSettings()
     get_world(mesh, spec, settings)  # built once per worker, not part of a trial
     plain: collections.Counter[str] = collections.Counter()
@@ -242,7 +237,7 @@ def hull_report(objects: list[int], caps: list[int], n_samples: int) -> None:
         f"{'>0.5mm':>8}{'in med':>8}{'in p95':>8}{'>0.5mm':>8}{'cap dev max':>13}"
     )
     for oid in objects:
-        mesh = load_object_mesh(_mesh_path(oid))
+        mesh = load_object_mesh(ycbv_mesh_path(oid))
         hulls = read_hulls(convex_decomposition(mesh, name=f"obj_{oid:06d}"))
         surface, _ = trimesh.sample.sample_surface(mesh, n_samples, seed=0)
         for cap in [0, *caps]:
@@ -279,7 +274,7 @@ def main() -> None:
     args = ap.parse_args()
 
     for oid in args.objects:
-        convex_decomposition(load_object_mesh(_mesh_path(oid)), name=f"obj_{oid:06d}")
+        convex_decomposition(load_object_mesh(ycbv_mesh_path(oid)), name=f"obj_{oid:06d}")
     if args.hulls:
         hull_report(args.objects, args.caps, args.hull_samples)
     if args.n <= 0:

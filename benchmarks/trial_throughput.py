@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import collections
 import multiprocessing
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -36,14 +37,14 @@ from typing import Any
 
 import numpy as np
 
-from graspbench_core.grippers import GRIPPER_NAMES, get_gripper
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling ycbv_slice
+from ycbv_slice import DATA, sample_pair, ycbv_mesh_path
+
+from graspbench_core.grippers import GRIPPER_NAMES
 from graspbench_core.meshes import load_object_mesh
 from graspbench_core.physics_world import convex_decomposition
-from graspbench_core.sampling import sample_antipodal_grasps
 from graspbench_core.trial import TrialSettings, reference_settings, run_trial
 
-ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data"
 TARGET_RATIO = 5.0
 TARGET_AGREEMENT = 0.97
 TARGET_FLOOR_GAP = 0.01
@@ -54,18 +55,12 @@ FLOOR_COLUMNS = ("group", "n", "fast_vs_ref", "ref_vs_shifted_ref", "difference"
 """The columns of :func:`agreement_table`."""
 
 
-def _mesh_path(oid: int) -> Path:
-    return DATA / "ycbv" / "models" / f"obj_{oid:06d}.ply"
-
-
 def run_pair(oid: int, name: str, n: int, grippers_dir: Path, perturb_m: float) -> dict[str, Any]:
     """Both protocols (and the perturbed reference, if asked) on one (object, gripper) pair."""
-    mesh = load_object_mesh(_mesh_path(oid))
-    spec = get_gripper(name, grippers_dir=grippers_dir)
-    try:
-        grasps = sample_antipodal_grasps(mesh, spec, n_candidates=n, seed=0, mesh_units="m")
-    except ValueError as exc:  # e.g. the WSG 32's 32 mm jaws on the cracker box
-        return {"obj": oid, "gripper": name, "skipped": str(exc)}
+    pair = sample_pair(oid, name, n, grippers_dir)
+    if isinstance(pair, str):
+        return {"obj": oid, "gripper": name, "skipped": pair}
+    mesh, spec, grasps = pair
     runs: list[tuple[str, TrialSettings, float]] = [
         ("fast", TrialSettings(), 0.0),
         ("reference", reference_settings(), 0.0),
@@ -112,7 +107,7 @@ def main() -> None:
 
     for oid in args.objects:  # the decompositions are cached once, not part of a trial
         t = time.perf_counter()
-        convex_decomposition(load_object_mesh(_mesh_path(oid)), name=f"obj_{oid:06d}")
+        convex_decomposition(load_object_mesh(ycbv_mesh_path(oid)), name=f"obj_{oid:06d}")
         print(f"obj {oid}: convex decomposition ready in {time.perf_counter() - t:.2f} s")
     pairs = [(oid, name) for oid in args.objects for name in args.grippers]
     print(f"{len(pairs)} (object, gripper) pairs on {args.jobs} process(es)", flush=True)

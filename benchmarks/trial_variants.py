@@ -42,18 +42,12 @@ from trial_throughput import (
     agreement_table,
     print_agreement_table,
 )
+from ycbv_slice import DATA, sample_pair, ycbv_mesh_path
 
-from graspbench_core.grippers import GRIPPER_NAMES, get_gripper
+from graspbench_core.grippers import GRIPPER_NAMES
 from graspbench_core.meshes import load_object_mesh
 from graspbench_core.physics_world import convex_decomposition
-from graspbench_core.sampling import sample_antipodal_grasps
 from graspbench_core.trial import TrialSettings, get_world, reference_settings, run_trial
-
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-
-
-def _mesh_path(oid: int) -> Path:
-    return DATA / "ycbv" / "models" / f"obj_{oid:06d}.ply"
 
 
 def parse_set(items: list[str]) -> dict[str, Any]:
@@ -88,12 +82,10 @@ def run_pair(
     perturb_m: float,
 ) -> dict[str, Any]:
     """Base and variant alternating, then the floor run, on one (object, gripper) pair."""
-    mesh = load_object_mesh(_mesh_path(oid))
-    spec = get_gripper(name, grippers_dir=grippers_dir)
-    try:
-        grasps = sample_antipodal_grasps(mesh, spec, n_candidates=n, seed=0, mesh_units="m")
-    except ValueError as exc:
-        return {"obj": oid, "gripper": name, "skipped": str(exc)}
+    pair = sample_pair(oid, name, n, grippers_dir)
+    if isinstance(pair, str):
+        return {"obj": oid, "gripper": name, "skipped": pair}
+    mesh, spec, grasps = pair
     base = TrialSettings(**base_overrides)
     variant = dataclasses.replace(base, **overrides)
     for s in (base, variant):  # worlds are built once per worker, not part of a trial
@@ -195,7 +187,7 @@ def main() -> None:
     overrides = parse_set(args.set)
     base_overrides = parse_set(args.base)
     for oid in args.objects:
-        convex_decomposition(load_object_mesh(_mesh_path(oid)), name=f"obj_{oid:06d}")
+        convex_decomposition(load_object_mesh(ycbv_mesh_path(oid)), name=f"obj_{oid:06d}")
     pairs = [(oid, name) for oid in args.objects for name in args.grippers]
     print(
         f"variant {overrides} against base {base_overrides or 'defaults'} on {len(pairs)} "

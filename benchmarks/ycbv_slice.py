@@ -3,12 +3,21 @@
 One builder for every benchmark that runs the whole pipeline (``runner.py``,
 ``robust_grasps.py``, ``protocol_sensitivity.py``): the real objects, the nine real grippers'
 assets, the GT meshes and the real pose-estimator results in ``../shared/data``, condition
-``gt->gt``.
+``gt->gt``; and the (object, gripper) pairs with their sampled grasps that the trial benchmarks
+(``trial_throughput.py``, ``trial_profile.py``, ``trial_variants.py``, ``contact_variants.py``)
+run.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+
+import trimesh
+
+from graspbench_core.grasps import GraspSet
+from graspbench_core.grippers import GripperSpec, get_gripper
+from graspbench_core.meshes import load_object_mesh
+from graspbench_core.sampling import sample_antipodal_grasps
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 REAL_ESTIMATORS: tuple[tuple[str, str], ...] = (
@@ -66,3 +75,23 @@ store = "{store}"
         encoding="utf-8",
     )
     return path
+
+
+def ycbv_mesh_path(obj_id: int) -> Path:
+    """The real YCB-V model of object ``obj_id`` (a PLY in millimetres)."""
+    return DATA / "ycbv" / "models" / f"obj_{obj_id:06d}.ply"
+
+
+def sample_pair(
+    obj_id: int, gripper: str, n: int, grippers_dir: Path
+) -> tuple[trimesh.Trimesh, GripperSpec, GraspSet] | str:
+    """The object's mesh (metres), the gripper's spec and ``n`` antipodal grasps on it (seed 0,
+    the same grasps in every benchmark), or why there are none (e.g. the WSG 32's 32 mm jaws
+    on the cracker box)."""
+    mesh = load_object_mesh(ycbv_mesh_path(obj_id))
+    spec = get_gripper(gripper, grippers_dir=grippers_dir)
+    try:
+        grasps = sample_antipodal_grasps(mesh, spec, n_candidates=n, seed=0, mesh_units="m")
+    except ValueError as exc:
+        return str(exc)
+    return mesh, spec, grasps
