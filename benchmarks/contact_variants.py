@@ -12,9 +12,9 @@ this process only (the library is not changed; a variant that wins is then built
     the close as a force-limited position target (the fully closed driver position at the
     closing speed) instead of a force-limited velocity;
 ``rest_hold``
-    once the jaws have stalled on the object, the driver held where it stands with the closing
-    force (position control) instead of still driving at the closing speed: a rest without
-    motor chatter.
+    once the jaws have stalled on the object, the driver position-controlled where it stands
+    (the closing force only as its limit) instead of still driving at the closing speed: a rest
+    without motor chatter, but also without the squeeze (the jaws no longer push closed).
 
 For each real object (YCB-V obj 2, 6, 14) and gripper, ``--n`` antipodal grasps (seed 0, as
 ``trial_throughput.py``) run with the reference protocol (full-length phases, fresh world per
@@ -100,35 +100,35 @@ def applied(variant: str | None, *, stiffness: float, damping: float) -> Iterato
             physicsClientId=self.client,
         )
 
+    base = TrialSettings()
+    window = base.steps(base.stall_window_s)  # 12 steps: two consecutive 0.05 s windows compared
+    stall_dq = base.stall_speed_fraction * window * base.time_step_s
+
     def slave_and_rest(self: GripperModel) -> None:
-        """Before every step: once the driver has stalled while closing, hold it there."""
+        """Before every step: once the driver has stalled in the close (armed by
+        :func:`close_and_arm`), hold it where it stands; before the close, as today."""
         saved_slave(self)
         state = getattr(self, "_rest", None)
-        if state is None or state.get("body") != self.body:
-            state = self._rest = {"body": self.body, "q": [], "held": False}
-        q = self.driver_q()
-        if state["held"]:
+        if state is None or state["held"]:
             return
         hist = state["q"]
-        hist.append(q)
-        window = 12  # 0.05 s at 240 Hz, the stall window of the fast protocol
+        hist.append(self.driver_q())
         if len(hist) > 2 * window:
             moved = abs(sum(hist[-window:]) - sum(hist[-2 * window : -window])) / window
-            if moved < 0.05 * self.spec.closing_speed * window / 240.0:
-                self.hold_driver(q)
+            if moved < stall_dq * self.spec.closing_speed:
+                self.hold_driver(hist[-1])
                 state["held"] = True
+
+    def close_and_arm(self: GripperModel) -> None:
+        saved_close(self)
+        self._rest = {"q": [], "held": False}  # a fresh gripper per reference trial
 
     trial_module.PhysicsWorld = VariantWorld
     if variant == "position_close":
         GripperModel.drive_close = position_close
     if variant == "rest_hold":
-        # the stall test starts with the close: drive_close arms it
-        def close_and_arm(self: GripperModel) -> None:
-            saved_close(self)
-            self._rest = {"body": self.body, "q": [], "held": False}
-            GripperModel.slave_followers = slave_and_rest
-
         GripperModel.drive_close = close_and_arm
+        GripperModel.slave_followers = slave_and_rest
     try:
         yield
     finally:

@@ -15,7 +15,6 @@ reference's outcome agreement with itself on the grasps shifted 1 um along their
 from __future__ import annotations
 
 import argparse
-import contextlib
 import sys
 from pathlib import Path
 
@@ -61,8 +60,12 @@ def main() -> None:
     ap.add_argument("--stiffness", type=float, default=3e4, help="soft_pads: N/m")
     ap.add_argument("--damping", type=float, default=300.0, help="soft_pads: N s/m")
     args = ap.parse_args()
-    stack = contextlib.ExitStack()
-    stack.enter_context(applied(args.variant, stiffness=args.stiffness, damping=args.damping))
+    with applied(args.variant, stiffness=args.stiffness, damping=args.damping):
+        measure(args)
+
+
+def measure(args: argparse.Namespace) -> None:
+    """The grasps on the box, their creep and the reference's floor, printed."""
     spec = get_gripper(args.gripper, grippers_dir=args.grippers_dir)
     width = 0.6 * spec.max_width_m
     box = trimesh.creation.box(extents=[width, 0.05, 0.08])

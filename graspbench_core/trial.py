@@ -48,7 +48,9 @@ Two protocols share this code (``TrialSettings.protocol``):
   ``saveState``/``restoreState``; the settle before closing is skipped when nothing touches;
   closing ends when the fingers stall and the object rests in the hand (or has been squeezed
   out), and then needs no settle; the gravity settle ends when the object rests; the trial ends
-  as soon as the object is lost, or with ``success`` once it rests in the hand during the lift:
+  as ``slipped`` as soon as the object is clear of the gripper (``early_drop``: dropped for
+  good; fewer than two fingers is judged at the end, as in the reference), or with ``success``
+  once it rests in the hand during the lift:
   the smoothstep lift's acceleration is largest at its start, so the load on the grasp only falls
   from then on to plain gravity in the hold. "At rest" compares mean poses of the object in the
   gripper frame over two consecutive ``hold_rest_s`` windows (squeezed jaws chatter, so speeds
@@ -261,6 +263,12 @@ class TrialSettings:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"TrialSettings.{name}: expected an integer >= 1, got {v!r}")
+        if self.dropped_clearance_m < self.contact_distance_m:
+            raise ValueError(
+                f"TrialSettings.dropped_clearance_m: expected at least contact_distance_m "
+                f"({self.contact_distance_m:g} m; an object a finger touches is not clear of the "
+                f"gripper), got {self.dropped_clearance_m!r}"
+            )
         if self.object_friction < 0 or not math.isfinite(self.object_friction):
             raise ValueError(
                 f"TrialSettings.object_friction: expected >= 0, got {self.object_friction!r}"
@@ -689,13 +697,14 @@ class _Run:
             return self.lost()
         # two touching fingers settle it with the narrow query the end's judgement uses; the
         # wider one (dearer: more link-hull pairs in reach) only runs when they do not
-        if len(self.touching()) >= 2:
+        n = len(self.touching())
+        self.n_fingers = n
+        if n >= 2:
             return self._beyond_held_still()
         near = pb.getClosestPoints(
             self.g.body, self.w.object, self.s.dropped_clearance_m, physicsClientId=self.c
         )
-        if not near:
-            self.n_fingers = 0
+        if not near:  # then no finger touches either: dropped_clearance_m >= contact_distance_m
             return (
                 f"object dropped during the {self.phase}: no part of the gripper within "
                 f"{self.s.dropped_clearance_m * 1000:g} mm of it; {self._moved()}"

@@ -584,3 +584,5 @@ def test_a_can_sliding_in_a_three_finger_hand_is_judged_at_the_end_as_the_refere
         TrialSettings(early_drop="never")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"TrialSettings\.dropped_clearance_m"):
         TrialSettings(dropped_clearance_m=0.0)
+    with pytest.raises(ValueError, match=r"dropped_clearance_m: expected at least contact"):
+        TrialSettings(dropped_clearance_m=0.5e-3)  # under the 1 mm touching distance
