@@ -718,8 +718,8 @@ class _Run:
     def _beyond_held_still(self) -> str:
         """With ``success_rule="held_still"``: why the object moved or turned in the hand beyond
         the limits since closing ('' within them, and always with ``"lifted"``)."""
-        d, r = self.drift()
         if self.s.success_rule == "held_still":
+            d, r = self.drift()
             if d > self.s.slip_translation_m:
                 return (
                     f"object slipped {d * 1000:.1f} mm in the hand since closing (held-still "
