@@ -1,6 +1,6 @@
 """Evaluations in the background, shared by every tab of a server.
 
-An evaluation runs the protocol's three stages for one selection (instance, gripper, estimator,
+An evaluation runs the protocol's stage sequence for one selection (instance, gripper, estimator,
 condition: :func:`app.live.evaluate_candidates`) on the trial pool's batch lane, so a Run trial
 click always goes first. :class:`BackgroundEvaluations` runs each selection's evaluation once:
 a second tab (or the first-view scout) asking for the same selection follows the running one.
@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .data import InspectorData
-from .live import EvaluationCancelledError, evaluate_candidates
+from .live import EvalProgress, EvaluationCancelledError, evaluate_candidates
 from .state import GraspOutcomes, Resolved
 from .trial_pool import TrialPool
 
@@ -42,8 +42,10 @@ class Evaluation:
 
     key: tuple[object, ...]
     resolved: Resolved
-    done_trials: int = 0
-    total_trials: int = 0
+    progress: EvalProgress | None = None
+    """The current step's progress (None before the first trial ended)."""
+    trials: int = 0
+    """Trials simulated so far."""
     rows: Any = None
     outcomes: GraspOutcomes | None = None
     error: str = ""
@@ -78,8 +80,9 @@ class Evaluation:
         with self._lock:
             return not self._followers
 
-    def _progress(self, done: int, total: int) -> None:
-        self.done_trials, self.total_trials = done, total
+    def _progress(self, p: EvalProgress) -> None:
+        self.progress = p
+        self.trials += 1
         with self._lock:
             callbacks = [p for p, _ in self._followers.values() if p is not None]
         for cb in callbacks:

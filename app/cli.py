@@ -71,11 +71,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     serve = subparsers.add_parser(
         "serve",
-        help="open the inspector on a BOP dataset",
-        description="Start the inspector web app on a BOP dataset folder with optional pose "
-        "estimates, reconstructions, gripper models and a results store.",
+        help="open the inspector on an experiment (CONFIG) or a BOP dataset",
+        description="Start the inspector web app on an experiment file (the TOML that "
+        "`graspbench run` takes: grasp k is the experiment's grasp k, evaluations give the rows "
+        "the runner would store) with an optional results store; or, without CONFIG, on a BOP "
+        "dataset folder with optional pose estimates, reconstructions, gripper models and a "
+        "results store (sampling: --candidates, --seed).",
     )
-    serve.add_argument("--dataset", type=Path, required=True, help="BOP dataset folder")
+    serve.add_argument(
+        "config",
+        type=Path,
+        nargs="?",
+        default=None,
+        metavar="CONFIG",
+        help="experiment TOML (as for `graspbench run`); replaces --dataset, --results, "
+        "--recon, --grippers and --split",
+    )
+    serve.add_argument("--dataset", type=Path, default=None, help="BOP dataset folder")
     serve.add_argument(
         "--results",
         type=Path,
@@ -90,6 +102,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_grippers_argument(serve)
     serve.add_argument("--store", type=Path, default=None, help="results store (graspbench run)")
     serve.add_argument("--split", default="test", help="dataset split folder (default test)")
+    serve.add_argument(
+        "--candidates",
+        type=int,
+        default=None,
+        help="without CONFIG: grasp candidates per (mesh, gripper, object) (default 120, or "
+        "the store's)",
+    )
+    serve.add_argument(
+        "--seed", type=int, default=0, help="without CONFIG: the sampling seed (default 0)"
+    )
     _add_host_port(serve)
     serve.set_defaults(func=_run_serve)
 
@@ -101,7 +123,10 @@ def _serve(data_kwargs: dict, args: argparse.Namespace, *, title: str) -> int:
 
     t0 = time.perf_counter()
     logging.getLogger("app").setLevel(logging.INFO)
-    data = InspectorData(**data_kwargs)
+    if "experiment" in data_kwargs:
+        data = InspectorData.from_config(data_kwargs["experiment"], store=data_kwargs["store"])
+    else:
+        data = InspectorData(**data_kwargs)
     for p in data.problems:
         print(f"problem: {p}")
     server = InspectorServer(
@@ -116,6 +141,7 @@ def _serve(data_kwargs: dict, args: argparse.Namespace, *, title: str) -> int:
     )
     server.prewarm()
     print(f"graspbench {title}: {data.summary().replace('**', '')}")
+    print(data.settings_summary().replace("**", "").replace("`", ""))
     print(f"inspector ready in {time.perf_counter() - t0:.1f} s at {server.url}", flush=True)
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         print(f"warning: listening on {args.host}: anyone who can reach it can use it")
@@ -130,6 +156,28 @@ def _serve(data_kwargs: dict, args: argparse.Namespace, *, title: str) -> int:
 
 
 def _run_serve(args: argparse.Namespace) -> int:
+    if args.config is not None:
+        from graspbench_core.config import load_config
+
+        clash = [
+            flag
+            for flag, value in (
+                ("--dataset", args.dataset),
+                ("--results", args.results),
+                ("--recon", args.recon),
+                ("--candidates", args.candidates),
+            )
+            if value
+        ]
+        if clash:
+            raise ValueError(
+                f"serve {args.config}: {', '.join(clash)} cannot be combined with an experiment "
+                "file (it says the dataset, estimators, reconstructions and sampling)"
+            )
+        cfg = load_config(args.config)  # refused exactly as `run` refuses it, before serving
+        return _serve({"experiment": cfg, "store": args.store}, args, title="serve")
+    if args.dataset is None:
+        raise ValueError("serve: give an experiment file (CONFIG) or --dataset DIR")
     if not args.dataset.exists():
         raise FileNotFoundError(f"--dataset {args.dataset}: folder not found")
     kwargs = {
@@ -139,20 +187,29 @@ def _run_serve(args: argparse.Namespace) -> int:
         "grippers_dir": args.grippers,
         "store": args.store,
         "split": args.split,
+        "seed": args.seed,
     }
+    if args.candidates is not None:
+        if args.candidates < 1:
+            raise ValueError(f"--candidates {args.candidates}: expected a positive integer")
+        kwargs["n_candidates"] = args.candidates
     return _serve(kwargs, args, title="serve")
 
 
-def demo_data_kwargs(root: Path) -> dict:
-    """InspectorData arguments for a demo dataset folder (its CSVs, reconstructions)."""
-    results = sorted(root.glob("*.csv")) + sorted((root / "results").glob("*.csv"))
-    recon = root / "recon"
-    return {
-        "dataset": root,
-        "results": results,
-        "recon": recon if recon.is_dir() else None,
-        "grippers_dir": None,
-    }
+def demo_experiment(root: Path):
+    """The demo experiment (its TOML beside the generated dataset), the one `graspbench demo`
+    opens: the inspector's candidates and settings are that experiment's."""
+    from graspbench_core.config import load_config
+    from graspbench_core.demo.make import CONFIG_FILE
+
+    return load_config(root / CONFIG_FILE)
+
+
+def demo_inspector_data(root: Path):
+    """The :class:`~app.data.InspectorData` `graspbench demo` serves for a demo folder."""
+    from .data import InspectorData
+
+    return InspectorData.from_config(demo_experiment(root))
 
 
 def _run_demo(args: argparse.Namespace) -> int:
@@ -163,4 +220,6 @@ def _run_demo(args: argparse.Namespace) -> int:
     demo = make_demo(seed=args.seed)
     verb = "reused" if demo.reused else "generated"
     print(f"demo dataset {verb} in {time.perf_counter() - t0:.1f} s: {demo.root}")
-    return _serve(demo_data_kwargs(demo.root), args, title="demo")
+    cfg = demo_experiment(demo.root)
+    print(f"demo experiment: {cfg.path}")
+    return _serve({"experiment": cfg, "store": None}, args, title="demo")

@@ -29,11 +29,13 @@ import trimesh
 from graspbench_core.bop import BopDataset, Estimate, Instance, match_estimates
 from graspbench_core.bop.dataset import find_model_file
 from graspbench_core.bop.results import parse_results_name, read_results_lenient
+from graspbench_core.config import ExperimentConfig
 from graspbench_core.demo.reconstructions import METHODS
 from graspbench_core.grasps import GraspSet, reuse_problem, store_candidates_path
 from graspbench_core.grippers import GRIPPER_NAMES, GripperSpec, get_gripper
 from graspbench_core.meshes import load_object_mesh
 from graspbench_core.pose_errors import ModelErrorContext, PoseErrors, compute_pose_errors, te
+from graspbench_core.vocabulary import condition_of
 
 __all__ = [
     "DISPLAY_MAX_FACES",
@@ -148,6 +150,11 @@ class InspectorData:
         Dataset split folder name.
     n_candidates, seed
         Grasp candidates sampled per (mesh, gripper, object), and the sampler's seed.
+    experiment
+        The experiment config (``graspbench serve CONFIG``): its sampling, trial settings,
+        grippers, estimators and conditions are the inspector's, so grasp ``k`` is the runner's
+        grasp ``k`` and an evaluation gives the rows the runner would store. Build it with
+        :meth:`from_config`.
     """
 
     def __init__(
@@ -161,11 +168,15 @@ class InspectorData:
         split: str = "test",
         n_candidates: int = DEFAULT_N_CANDIDATES,
         seed: int = 0,
+        experiment: ExperimentConfig | None = None,
     ) -> None:
+        self.experiment = experiment
         self.dataset_root = Path(dataset)
         self.grippers_dir = Path(grippers_dir) if grippers_dir is not None else None
         self.n_candidates = int(n_candidates)
         self.seed = int(seed)
+        if experiment is not None:
+            self.n_candidates, self.seed = experiment.n_candidates, experiment.seed
         self.problems: list[str] = []
         self._problem_lock = threading.Lock()
         self._cache = _KeyedCache()
@@ -175,16 +186,25 @@ class InspectorData:
         except (FileNotFoundError, ValueError) as exc:
             self.add_problem(f"dataset: {exc}")
         self.images: list[tuple[int, int]] = self._list_images()
-        self.recon_dirs: dict[str, Path] = self._list_recon(recon)
+        self.recon_dirs: dict[str, Path] = (
+            self._list_recon(recon)
+            if experiment is None
+            else {m.name: m.folder for m in experiment.mesh_sources if m.name != "gt"}
+        )
         self.sources: dict[str, EstimatorSource] = {}
         """Results files by method name (``fpsynth-nerfacto``)."""
-        for path in results:
-            self._load_results(Path(path))
+        if experiment is None:
+            for path in results:
+                self._load_results(Path(path))
+        else:  # the experiment's names and meshes, as the runner's rows carry them
+            for est in experiment.estimators:
+                self._load_results(est.results, estimator=est.name, est_mesh=est.mesh)
         self.store_rows: Any = None
         self.store_meta: dict[str, Any] = {}
         self.store_path = Path(store) if store is not None else None
         if self.store_path is not None:
             self._load_store(self.store_path)
+            self._check_store_settings()
         self._results_lock = threading.Lock()
         self._cache_store: Any = None
         self._cache_rows: Any = None
@@ -237,12 +257,33 @@ class InspectorData:
             self.add_problem(f"--recon {root}: no <method>/ folders inside")
         return dirs
 
-    def _load_results(self, path: Path) -> None:
+    @classmethod
+    def from_config(
+        cls, cfg: ExperimentConfig, *, store: str | Path | None = None
+    ) -> InspectorData:
+        """The inspector's data for the experiment ``cfg`` (what ``graspbench run`` runs):
+        its dataset, estimators (by their config names), reconstructions, grippers, sampling
+        and ``[trial]`` settings; ``store``: its results store (or another one, whose differing
+        settings are named as a problem)."""
+        return cls(
+            cfg.dataset_root,
+            grippers_dir=cfg.gripper_assets,
+            store=store,
+            split=cfg.split,
+            experiment=cfg,
+        )
+
+    def _load_results(
+        self, path: Path, *, estimator: str | None = None, est_mesh: str | None = None
+    ) -> None:
         try:
             method, _, _ = parse_results_name(path)
         except ValueError as exc:
-            self.add_problem(f"results {path}: {exc}")
+            if estimator is None:
+                self.add_problem(f"results {path}: {exc}")
             method = path.stem
+        if estimator is not None:
+            method = estimator
         if not path.is_file():
             self.add_problem(f"results {path}: file not found")
             return
@@ -258,7 +299,8 @@ class InspectorData:
         by_image: dict[tuple[int, int], list[Estimate]] = {}
         for e in estimates:
             by_image.setdefault((e.scene_id, e.im_id), []).append(e)
-        estimator, est_mesh = split_estimator_name(method, (*RECON_METHODS, *self.recon_dirs))
+        if estimator is None or est_mesh is None:
+            estimator, est_mesh = split_estimator_name(method, (*RECON_METHODS, *self.recon_dirs))
         if est_mesh != "gt" and est_mesh not in self.recon_dirs:
             self.add_problem(
                 f"results {path.name}: estimated against reconstruction {est_mesh!r}, which is not "
@@ -288,6 +330,58 @@ class InspectorData:
             self.add_problem(f"store {path}: {exc}")
             self.store_rows = None
 
+    def _store_settings(self) -> dict[str, Any] | None:
+        """The results-changing settings the store was run with (its first config's)."""
+        for settings in (self.store_meta.get("settings") or {}).values():
+            if isinstance(settings, dict):
+                return settings
+        return None
+
+    def _check_store_settings(self) -> None:
+        """With an experiment and a store: name every sampling or ``[trial]`` setting that
+        differs (the store's rows are shown, the experiment's settings are not mixed in)."""
+        stored = self._store_settings()
+        if self.experiment is None or stored is None:
+            return
+        mine = self.experiment.results_changing_settings()
+        diffs = []
+        for table in ("sampling", "trial"):
+            a = stored.get(table) or {}
+            b = mine.get(table) or {}
+            for key in sorted(set(a) | set(b)):
+                if a.get(key) != b.get(key):
+                    diffs.append(
+                        f"[{table}] {key}: store {a.get(key, '(default)')!r}, "
+                        f"{self.experiment.path.name} {b.get(key, '(default)')!r}"
+                    )
+        if diffs:
+            self.add_problem(
+                f"store {self.store_path}: its settings differ from the experiment's ("
+                + "; ".join(diffs)
+                + "): the page shows the store's rows and re-runs trials with the store's settings"
+            )
+
+    def settings_summary(self) -> str:
+        """Which experiment the page shows: sampling and trial settings, and where they come
+        from (the store, the experiment file, or the flags' defaults)."""
+        from graspbench_core.protocol import settings_hash
+
+        n, seed = self.sampling()
+        origin = (
+            f"store `{self.store_path.name}`"
+            if self._store_settings() is not None and self.store_path is not None
+            else f"experiment `{self.experiment.path.name}`"
+            if self.experiment is not None
+            else "the inspector's defaults (no experiment file: `graspbench serve CONFIG`)"
+        )
+        overrides = self._trial_overrides()
+        trial = ", ".join(f"{k} = {v}" for k, v in sorted(overrides.items())) or "defaults"
+        return (
+            f"**Experiment** ({origin}): {n} candidates per (mesh, gripper, object), seed "
+            f"{seed}, collision_free {str(self.collision_free).lower()}; trial: {trial} "
+            f"(settings hash `{settings_hash(self.trial_settings())}`)"
+        )
+
     # ---- the results every page sees --------------------------------------------------------
     def results_cache_path(self) -> Path:
         """Without ``--store``: the shared results cache of this dataset and these settings, a
@@ -296,17 +390,18 @@ class InspectorData:
         from graspbench_core.protocol import settings_hash
         from graspbench_core.store import STORE_VERSION
 
-        key = json.dumps(
-            {
-                "dataset": str(self.dataset_root.resolve()),
-                "n_candidates": self.n_candidates,
-                "seed": self.seed,
-                "collision_free": self.collision_free,
-                "trial": settings_hash(self.trial_settings()),
-                "store_version": STORE_VERSION,
-            },
-            sort_keys=True,
-        )
+        fields: dict[str, Any] = {
+            "dataset": str(self.dataset_root.resolve()),
+            "n_candidates": self.n_candidates,
+            "seed": self.seed,
+            "collision_free": self.collision_free,
+            "trial": settings_hash(self.trial_settings()),
+            "store_version": STORE_VERSION,
+        }
+        overrides = self._trial_overrides()
+        if overrides:  # e.g. object_mass = "ycb": per object, not in the hash above
+            fields["trial_overrides"] = overrides
+        key = json.dumps(fields, sort_keys=True, default=str)
         digest = hashlib.sha256(key.encode("utf-8")).hexdigest()[:16]
         return cache_dir("inspector-results") / f"{self.dataset_root.name}-{digest}"
 
@@ -324,7 +419,7 @@ class InspectorData:
                         "seed": self.seed,
                         "collision_free": self.collision_free,
                     },
-                    "trial": {},
+                    "trial": self._trial_overrides(),
                     "source": "graspbench inspector (Evaluate all)",
                 },
             )
@@ -361,8 +456,10 @@ class InspectorData:
 
     # ---- queries --------------------------------------------------------------------------
     def gripper_names(self) -> list[str]:
-        """Every registry gripper; those whose model is missing are still listed (and fail when
-        chosen, with the reason shown)."""
+        """The experiment's grippers; without one every registry gripper (those whose model is
+        missing are still listed, and fail when chosen, with the reason shown)."""
+        if self.experiment is not None:
+            return list(self.experiment.grippers)
         return list(GRIPPER_NAMES)
 
     def mesh_sources(self) -> list[str]:
@@ -378,6 +475,7 @@ class InspectorData:
         """Conditions (PROTOCOL.md) available for ``estimator``, as ``planned->estimated``
         mesh sources: ``gt->gt``, ``gt->nerfacto`` (pose error only), ``nerfacto->nerfacto``."""
         out: list[str] = []
+        allowed = set(self.experiment.conditions) if self.experiment is not None else None
         for src in self.sources.values():
             if src.estimator != estimator:
                 continue
@@ -387,6 +485,8 @@ class InspectorData:
                 out.append(f"gt->{src.est_mesh}")
                 if src.est_mesh in self.recon_dirs:
                     out.append(f"{src.est_mesh}->{src.est_mesh}")
+        if allowed is not None:  # the experiment's conditions only
+            out = [c for c in out if _page_condition(c) in allowed] or out
         return sorted(set(out), key=lambda c: (c != "gt->gt", c.split("->")[1], c)) or ["gt->gt"]
 
     def source(self, estimator: str, condition: str) -> EstimatorSource | None:
@@ -469,12 +569,7 @@ class InspectorData:
         from graspbench_core.object_masses import resolve_object_mass_kg
         from graspbench_core.trial import TrialSettings
 
-        overrides: dict[str, Any] = {}
-        for settings in (self.store_meta.get("settings") or {}).values():
-            trial = settings.get("trial") if isinstance(settings, dict) else None
-            if isinstance(trial, dict):
-                overrides.update(trial)
-                break
+        overrides = self._trial_overrides()
         mass = overrides.pop("object_mass", None)
         if mass is not None and obj_id is not None:
             overrides["object_mass_kg"] = resolve_object_mass_kg(mass, obj_id)
@@ -486,6 +581,16 @@ class InspectorData:
         if full_lift:
             kept["early_lift_end"] = False
         return TrialSettings(**kept)
+
+    def _trial_overrides(self) -> dict[str, Any]:
+        """The ``[trial]`` overrides in force: the store's when a store is loaded, else the
+        experiment's (``object_mass`` unresolved), else none."""
+        stored = self._store_settings()
+        if stored is not None and isinstance(stored.get("trial"), dict):
+            return dict(stored["trial"])
+        if self.experiment is not None:
+            return dict(self.experiment.results_changing_settings()["trial"])
+        return {}
 
     def gripper(self, name: str) -> GripperSpec:
         """The resolved gripper spec (cached). Raises FileNotFoundError/ValueError when missing."""
@@ -533,24 +638,24 @@ class InspectorData:
 
     @property
     def collision_free(self) -> bool:
-        """Whether candidates are collision-filtered: the store's ``[sampling]`` choice, else
-        False (the paper's candidates)."""
-        for settings in (self.store_meta.get("settings") or {}).values():
-            sampling = settings.get("sampling") if isinstance(settings, dict) else None
-            if isinstance(sampling, dict):
-                return bool(sampling.get("collision_free", False))
-        return False
+        """Whether candidates are collision-filtered: the store's ``[sampling]`` choice, else the
+        experiment's, else False (the paper's candidates)."""
+        stored = self._store_settings()
+        if stored is not None and isinstance(stored.get("sampling"), dict):
+            return bool(stored["sampling"].get("collision_free", False))
+        return bool(self.experiment is not None and self.experiment.collision_free)
 
     def sampling(self) -> tuple[int, int]:
-        """``(n_candidates, seed)`` of the candidate sets: the store's when it has them."""
+        """``(n_candidates, seed)`` of the candidate sets: the store's when it has them, else
+        the experiment's, else the flags'."""
         return self._store_sampling()
 
     def _store_sampling(self) -> tuple[int, int]:
         """``(n_candidates, seed)``: the store's sampling settings when it has them."""
-        for settings in (self.store_meta.get("settings") or {}).values():
-            sampling = settings.get("sampling") if isinstance(settings, dict) else None
-            if isinstance(sampling, dict) and "n_candidates" in sampling:
-                return int(sampling["n_candidates"]), int(sampling.get("seed", self.seed))
+        stored = self._store_settings()
+        sampling = stored.get("sampling") if stored is not None else None
+        if isinstance(sampling, dict) and "n_candidates" in sampling:
+            return int(sampling["n_candidates"]), int(sampling.get("seed", self.seed))
         return self.n_candidates, self.seed
 
     def cached(self, key: Hashable, compute: Callable[[], T]) -> T:
@@ -566,7 +671,14 @@ class InspectorData:
             f"{n_est} estimates), "
             f"{len(self.recon_dirs)} reconstructions"
             + (", store loaded" if self.store_rows is not None else "")
+            + (f", experiment {self.experiment.path.name}" if self.experiment is not None else "")
         )
+
+
+def _page_condition(condition: str) -> str:
+    """The protocol's condition of a page condition (``planned->estimated`` mesh sources)."""
+    plan, _, est = condition.partition("->")
+    return condition_of(plan or "gt", est or "gt")
 
 
 _SAFE = re.compile(r"[^A-Za-z0-9_.-]+")

@@ -2,15 +2,17 @@
 
 The side panels draw the same figures from these rows as from a store
 (:mod:`graspbench_core.results_schema`, :mod:`graspbench_core.figures`).
-:func:`evaluate_candidates` runs every candidate of a selection through the three stages of
-PROTOCOL.md (canonical pose → ``library``, true pose → ``gt``, estimate → ``est``) on the shared
-trial pool.
+:func:`evaluate_candidates` runs every candidate of a selection through the stage sequence of
+PROTOCOL.md (:mod:`graspbench_core.stages`: canonical pose → ``library`` (and ``library_on_gt``
+for a reconstruction), true pose → ``gt``, estimate → ``est``), executed on the shared trial
+pool.
 """
 
 from __future__ import annotations
 
 import threading
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import pandas as pd
@@ -19,33 +21,26 @@ from graspbench_core.protocol import (
     RowContext,
     TrialSpec,
     candidate_seed,
-    est_trials,
-    fragile_ids,
-    gt_trials,
     instance_task_id,
-    library_successes,
-    library_trials,
-    missed_row,
-    robustness_trials,
     settings_hash,
-    trial_row,
 )
 from graspbench_core.results_schema import COLUMNS, POSE_ERROR_COLUMNS
+from graspbench_core.stages import evaluation_stage, library_stage
 from graspbench_core.store import library_task_id
+from graspbench_core.vocabulary import condition_of
 
 from .data import WHAT_IF, InspectorData
 from .jobs import TrialRequest
 from .state import GraspOutcomes, Resolved
 from .trial_pool import TrialPool
 
-__all__ = ["EvaluationCancelledError", "LiveRows", "evaluate_candidates", "row_context"]
-
-
-def _condition(r: Resolved) -> str:
-    plan, est = r.plan_mesh, r.est_mesh
-    if plan == "gt" and est == "gt":
-        return "gt->gt"
-    return "gt->recon" if plan == "gt" else "recon->recon"
+__all__ = [
+    "EvalProgress",
+    "EvaluationCancelledError",
+    "LiveRows",
+    "evaluate_candidates",
+    "row_context",
+]
 
 
 def row_context(data: InspectorData, r: Resolved, *, library: bool) -> RowContext:
@@ -73,7 +68,7 @@ def row_context(data: InspectorData, r: Resolved, *, library: bool) -> RowContex
     if library:
         tid = library_task_id(mesh_source=r.plan_mesh, gripper=s.gripper, obj_id=inst.obj_id)
         return RowContext(task_id=tid, **common)
-    condition = _condition(r)
+    condition = condition_of(r.plan_mesh, r.est_mesh)
     errs = r.errors
     return RowContext(
         task_id=instance_task_id(condition, s.estimator, s.gripper, inst),
@@ -126,6 +121,39 @@ class LiveRows:
         return df.drop_duplicates(keys, keep="last").reset_index(drop=True)
 
 
+STEP_NAMES = {
+    "library": "candidates at the canonical pose",
+    "check": "knife-edge check of the library",
+    "gt": "the library at the GT pose",
+    "est": "G_gt at the estimate",
+}
+"""What each step of an evaluation is called on the page (``library`` also covers
+``library_on_gt``: a reconstruction's candidates on the GT object, in the same plan)."""
+
+
+def _step_of(stage: str, seen: set[str]) -> str:
+    """The step a plan of ``stage`` is: the library's second plan is its knife-edge check."""
+    if stage in ("library", "library_on_gt"):
+        return "check" if "library" in seen else "library"
+    return stage
+
+
+@dataclass(frozen=True)
+class EvalProgress:
+    """Progress of one evaluation: ``done`` of the ``total`` trials of its current step (a
+    step's total is fixed when it starts; the next step's depends on this one's outcomes)."""
+
+    step: str
+    """A key of :data:`STEP_NAMES`."""
+    done: int
+    total: int
+
+    def text(self) -> str:
+        """``step 3 of 4 (the library at the GT pose): 12/30 trials``."""
+        k = list(STEP_NAMES).index(self.step) + 1
+        return f"step {k} of 4 ({STEP_NAMES[self.step]}): {self.done}/{self.total} trials"
+
+
 class EvaluationCancelledError(RuntimeError):
     """An evaluation stopped because its page went away (not a failure)."""
 
@@ -135,12 +163,14 @@ def evaluate_candidates(
     r: Resolved,
     *,
     pool: TrialPool,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Callable[[EvalProgress], None] | None = None,
     cancelled: Callable[[], bool] = lambda: False,
 ) -> tuple[pd.DataFrame, GraspOutcomes]:
-    """The protocol's three stages for ``r``, as the batch runner runs them
-    (:mod:`graspbench_core.protocol`): every candidate at the canonical pose on the planning
-    mesh, **the library** (its successes) at the GT pose, exactly ``G_gt`` at the estimate.
+    """The protocol's stage sequence for ``r``, the batch runner's own
+    (:func:`graspbench_core.stages.library_stage`, :func:`~graspbench_core.stages.evaluation_stage`)
+    with the trials executed on the trial pool's batch lane: every candidate at the canonical
+    pose on the planning mesh (and on the GT object for a reconstruction), the knife-edge check,
+    **the library** at the GT pose, exactly ``G_gt`` at the estimate.
     Returns the rows (the runner's rows, but for timings) and the per-grasp outcomes."""
     if r.instance is None or r.grasps is None or r.poses is None:
         raise ValueError("nothing to evaluate: " + "; ".join(r.problems))
@@ -154,12 +184,14 @@ def evaluate_candidates(
     keys = {"planning": f"plan:{r.plan_mesh}:{r.instance.obj_id}", "gt": f"gt:{r.instance.obj_id}"}
     g = r.grasps
     settings = data.trial_settings(r.instance.obj_id)
-    outcomes = GraspOutcomes()
-    done, total = 0, len(g)
+    on_gt = r.plan_mesh != "gt"
+    seen: set[str] = set()
 
-    def run(plan: list[TrialSpec]) -> list[Any]:
-        """Submit a stage's plan to the pool (batch lane), wait; the trials' results."""
-        nonlocal done
+    def execute(plan: list[TrialSpec]) -> list[Any]:
+        """Submit a plan to the pool (batch lane), wait; the trials' results in order. Progress
+        is per step of the sequence, each step's total fixed when it starts."""
+        step = _step_of(plan[0].stage, seen) if plan else "library"
+        seen.add(step)
         jobs = [
             pool.submit(
                 TrialRequest(
@@ -176,53 +208,24 @@ def evaluate_candidates(
             for t in plan
         ]
         out = []
-        for job in jobs:
+        for k, job in enumerate(jobs):
             if cancelled():
                 for j in jobs:
                     j.cancel()
                 raise EvaluationCancelledError("the page closed during the evaluation")
             job.done.wait()
             out.append(_result_of(job, settings.protocol))
-            done += 1
             if progress is not None:
-                progress(done, total)
+                progress(EvalProgress(step, k + 1, len(jobs)))
         return out
 
-    # the library stage, with the runner's knife-edge check on its successes (no rows)
-    lib_plan = library_trials(g)
-    lib_results = run(lib_plan)
-    outcomes.library = {
-        t.grasp_id: str(x.outcome) for t, x in zip(lib_plan, lib_results, strict=True)
-    }
-    ids = library_successes(outcomes.library)
-    check = robustness_trials(
-        g, ids, shift_m=settings.robust_shift_m, turn_deg=settings.robust_turn_deg
-    )
-    total += len(check) + len(ids)
-    fragile = fragile_ids(check, [str(x.outcome) for x in run(check)])
-    lib_ctx = row_context(data, r, library=True)
-    rows: list[dict[str, Any]] = [
-        trial_row(lib_ctx, t, x, robust=t.grasp_id not in fragile)
-        for t, x in zip(lib_plan, lib_results, strict=True)
-    ]
-    eval_ctx = row_context(data, r, library=False)
-
-    def evaluate(plan: list[TrialSpec]) -> dict[int, str]:
-        results = run(plan)
-        rows.extend(
-            trial_row(eval_ctx, t, x, robust=t.grasp_id not in fragile)
-            for t, x in zip(plan, results, strict=True)
-        )
-        return {t.grasp_id: str(x.outcome) for t, x in zip(plan, results, strict=True)}
-
-    outcomes.gt = evaluate(gt_trials(g, ids, r.poses.T_w2o_gt))
-    G_gt = library_successes(outcomes.gt)
+    lib = library_stage(g, execute, settings, on_gt=on_gt)
+    ids = lib.library_ids
     T_w2o_est = r.poses.T_w2o_est if r.T_c2o_est is not None else None
-    total += len(G_gt)
-    outcomes.est = evaluate(est_trials(g, G_gt, r.poses.T_w2o_gt, T_w2o_est))
-    if T_w2o_est is None:
-        rows += [
-            missed_row(eval_ctx, i, float(g.width_m[i]), robust=i not in fragile) for i in G_gt
-        ]
-        outcomes.est = dict.fromkeys(G_gt, "missed")
+    ev = evaluation_stage(g, ids, r.poses.T_w2o_gt, T_w2o_est, execute)
+    rows = lib.rows(row_context(data, r, library=True))
+    rows += ev.rows(row_context(data, r, library=False), g, lib.fragile)
+    outcomes = GraspOutcomes(
+        library=lib.outcomes("library"), gt=ev.outcomes("gt"), est=ev.outcomes("est")
+    )
     return pd.DataFrame(rows, columns=list(COLUMNS)), outcomes

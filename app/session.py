@@ -120,7 +120,7 @@ class ClientSession:
             log.debug("main panel placement failed", exc_info=True)
         estimators = [*data.estimators, WHAT_IF]
         grippers = data.gripper_names()
-        self.info = InfoPanel(gui, summary=data.summary())
+        self.info = InfoPanel(gui, summary=data.summary() + "\n\n" + data.settings_summary())
         self.select_panel = SelectionPanel(
             gui,
             images=data.images,
@@ -439,10 +439,10 @@ class ClientSession:
         where = "estimate" if r.selection.execute_at == "est" else "GT pose"
         ev = self._following
         if ev is not None and ev.running and ev.key == evaluation_key(r):
+            where_now = "starting" if ev.progress is None else ev.progress.text()
             return (
-                f"outcomes are being computed in the background ({ev.done_trials}/"
-                f"{max(ev.total_trials, ev.done_trials)} trials); the list fills when they are "
-                "done"
+                f"outcomes are being computed in the background ({where_now}); the list "
+                "fills when they are done"
             )
         if r.selection.estimator == WHAT_IF and f not in ("all", "untested"):
             return (
@@ -803,6 +803,7 @@ class ClientSession:
             ev.unfollow(self._eval_token)
             self._following = None
             self.eval_panel.set_running(False)
+            self.eval_panel.clear()  # the old selection's progress is not this one's
         if evaluable and self._instance_rows(r) is None:
             self._follow_evaluation(r)
 
@@ -820,7 +821,9 @@ class ClientSession:
 
     def _eval_progress(self, ev: Evaluation) -> None:
         if ev is self._following and not self._closed:
-            self.eval_panel.set_progress(ev.done_trials, ev.total_trials)
+            p = ev.progress
+            if p is not None:
+                self.eval_panel.set_progress(p.done / max(p.total, 1), p.text())
 
     def _eval_done(self, ev: Evaluation) -> None:
         if self._closed:
@@ -857,7 +860,7 @@ class ClientSession:
         s_rob = self._s_est(ev.resolved, robust=True)
         if current:
             self.eval_panel.set_status(
-                f"done: {len(ev.rows)} trials · S_gen "
+                f"done: {ev.trials} trials simulated, {len(ev.rows)} rows · S_gen "
                 f"{float(s_gen.iloc[0]) if len(s_gen) else float('nan'):.2f} · S_est "
                 f"{'n/a' if s_est is None else f'{s_est:.2f}'} (robust grasps: "
                 f"{'n/a' if s_rob is None else f'{s_rob:.2f}'})"

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from graspbench_core.bop import Instance
 from graspbench_core.grasps import GraspSet
 from graspbench_core.pose_errors import PoseErrors
-from graspbench_core.vocabulary import TRIAL_OUTCOMES
+from graspbench_core.vocabulary import TRIAL_OUTCOMES, condition_of
 
 from .data import WHAT_IF, InspectorData
 from .scene import ScenePoses, scene_poses, what_if_T_c2o
@@ -132,10 +132,7 @@ class Resolved:
 def store_condition(condition: str) -> str:
     """The store's condition (``gt->gt``, ``gt->recon``, ``recon->recon``) of a page condition
     (``planned->estimated`` mesh sources: ``gt->nerfacto``, ``nerfacto->nerfacto``)."""
-    plan, _, est = condition.partition("->")
-    if plan == "gt" and est == "gt":
-        return "gt->gt"
-    return "gt->recon" if plan == "gt" else "recon->recon"
+    return condition_of(*_split_condition(condition))
 
 
 def _split_condition(condition: str) -> tuple[str, str]:

@@ -27,8 +27,7 @@ import numpy as np
 import viser
 from websockets.sync.client import connect
 
-from app.cli import demo_data_kwargs
-from app.data import InspectorData
+from app.cli import demo_inspector_data
 from app.server import InspectorServer
 from app.session import ClientSession, SessionOptions
 from graspbench_core.demo.make import make_demo
@@ -134,7 +133,7 @@ def time_to_filled_filter(root: Path, cache: Path) -> tuple[float, float, str]:
 
     os.environ["GRASPBENCH_CACHE"] = str(cache)
     t0 = time.perf_counter()
-    data = InspectorData(**demo_data_kwargs(root))
+    data = demo_inspector_data(root)
     server = InspectorServer(data, port=_free_port(), workers=2, worker_kind="process")
     server.prewarm()
     browser = FakeBrowser(server.port)
@@ -253,7 +252,7 @@ def main() -> None:
         f"graspbench demo start → ready: {ready:.2f} s (page answers at {answered:.2f} s); "
         f"target < 5 s → {ready / 5.0:.2f} of target"
     )
-    data = InspectorData(**demo_data_kwargs(root))
+    data = demo_inspector_data(root)
     kind = sys.argv[1] if len(sys.argv) > 1 else "process"  # or "thread"
     print(
         f"trial workers: 2 + 4 interactive-only {kind}es"

@@ -1,8 +1,8 @@
 """The protocol as data: which trials a stage runs, and the results row each trial becomes.
 
-PROTOCOL.md's three stages, as plans that the batch runner (:mod:`graspbench_core.runner`, via
-:mod:`graspbench_core.stages`) and the inspector (``app/``) both execute, so the two cannot drift
-apart:
+PROTOCOL.md's three stages, as plans; :mod:`graspbench_core.stages` runs them in sequence for
+the batch runner (:mod:`graspbench_core.runner`) and the inspector (``app/``) alike, so the two
+cannot drift apart:
 
 1. :func:`library_trials`: every candidate ``T_o2g`` at the canonical pose (``T_w2o = I``), on
    the planning mesh (``stage="library"``), or for a reconstruction also on the GT object
@@ -36,6 +36,7 @@ from .results_schema import POSE_ERROR_COLUMNS
 from .store import eval_task_id
 
 __all__ = [
+    "EvalStep",
     "RowContext",
     "TrialSpec",
     "candidate_seed",
@@ -53,6 +54,11 @@ __all__ = [
 ]
 
 PhysicalObject = Literal["planning", "gt"]
+
+EvalStep = Literal["all", "gt", "est"]
+"""Which trials of an evaluation run: ``all`` (the gt trials of its library ids, then the est
+trials of those that succeeded), ``gt`` only, or ``est`` only (its ids are then ``G_gt`` grasps,
+found by a shared gt run)."""
 
 
 @dataclass(frozen=True)

@@ -4,13 +4,13 @@ Two stages, as PROTOCOL.md defines them:
 
 1. **Library tasks**, one per (mesh source, gripper, object): sample the candidates on that mesh
    (seeded, cached as ``.npz`` in the store's ``grasps/`` folder) and simulate each at the
-   canonical pose (:func:`graspbench_core.stages.build_library`). One ``stage="library"`` row per
+   canonical pose (:func:`graspbench_core.stages.library_stage`). One ``stage="library"`` row per
    candidate; for a reconstruction also one ``stage="library_on_gt"`` row per candidate, the same
    grasp executed on the GT object at the canonical pose.
 2. **Evaluation tasks**, one per (condition, estimator, gripper, GT instance) with an estimate:
    the successful library grasps of the planning mesh executed at the true pose, then exactly the
    ones that succeeded there at the estimated pose, on the GT mesh at its true pose
-   (:func:`graspbench_core.stages.evaluate_instance`). ``stage="gt"`` and ``stage="est"`` rows
+   (:func:`graspbench_core.stages.evaluation_stage`). ``stage="gt"`` and ``stage="est"`` rows
    linked by ``grasp_id``.
 
 The store is written only by this process (one writer); workers return rows. A task already in
@@ -31,7 +31,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -43,21 +43,7 @@ from .config import ExperimentConfig, config_hash
 from .executors import ExecutorName, process_session, ray_session, run_tasks
 from .grasps import read_cached_candidates, reuse_problem, store_candidates_path
 from .pose_errors import ModelErrorContext, compute_pose_errors
-from .protocol import (
-    RowContext,
-    TrialSpec,
-    candidate_seed,
-    est_trials,
-    fragile_ids,
-    gt_trials,
-    instance_task_id,
-    library_successes,
-    library_trials,
-    missed_row,
-    robustness_trials,
-    settings_hash,
-    trial_row,
-)
+from .protocol import EvalStep, RowContext, candidate_seed, instance_task_id, settings_hash
 from .results_schema import POSE_ERROR_COLUMNS, empty_rows
 from .store import ResultsStore, library_task_id
 
@@ -307,12 +293,6 @@ def sample_task_grasps(task: LibraryTask) -> int:
     return len(_grasps(task, _mesh(task.mesh_path)))
 
 
-EvalStep = Literal["all", "gt", "est"]
-"""Which trials of an evaluation task a part runs: ``all`` (the gt trials of its library ids,
-then the est trials of those that succeeded), ``gt`` only, or ``est`` only (its ids are then
-``G_gt`` grasps, found by a shared gt run)."""
-
-
 def execute_task(
     task: LibraryTask | EvalTask, ids: tuple[int, ...] | None = None, *, step: EvalStep = "all"
 ) -> TaskOutput:
@@ -321,11 +301,13 @@ def execute_task(
     ``ids`` are candidate ids for a library task and library grasp ids (a subset of
     ``task.grasp_ids``) for an evaluation task; by default the whole task. Every trial is
     independent of the others, so the parts of a task give exactly the rows of the whole.
-    ``step`` (evaluation tasks): see :data:`EvalStep`; with ``"est"``, ``ids`` are the ``G_gt``
-    grasps to execute at the estimate (required). The store is written by the runner, never by
-    a worker.
+    ``step`` (evaluation tasks): see :data:`~graspbench_core.stages.EvalStep`; with ``"est"``,
+    ``ids`` are the ``G_gt`` grasps to execute at the estimate (required). The trials are the
+    stage sequence's (:func:`~graspbench_core.stages.library_stage`,
+    :func:`~graspbench_core.stages.evaluation_stage`), executed here in the worker. The store is
+    written by the runner, never by a worker.
     """
-    from .stages import run_trials
+    from .stages import evaluation_stage, library_stage, serial_executor
 
     spec = _gripper(task.gripper, task.grippers_dir)
     settings = _settings(task.trial_overrides)
@@ -334,63 +316,39 @@ def execute_task(
         mesh = _mesh(task.mesh_path)
         grasps = _grasps(task, mesh)
         meshes = {"planning": mesh}
-        plan = library_trials(grasps, ids)
         if task.gt_mesh_path:  # a reconstruction's candidates on the actual (GT) object
             meshes["gt"] = _mesh(task.gt_mesh_path)
-            plan += library_trials(grasps, ids, on_gt=True)
-        results = run_trials(plan, spec, meshes, settings)
-        # the knife-edge check: every library success again, perturbed (not stored as rows)
-        ok = [t.grasp_id for t, r in zip(plan, results, strict=True) if _is_library_success(t, r)]
-        check = robustness_trials(
-            grasps, ok, shift_m=settings.robust_shift_m, turn_deg=settings.robust_turn_deg
+        lib = library_stage(
+            grasps,
+            serial_executor(spec, meshes, settings),
+            settings,
+            ids=ids,
+            on_gt=bool(task.gt_mesh_path),
         )
-        check_results = run_trials(check, spec, meshes, settings)
-        fragile = fragile_ids(check, [r.outcome for r in check_results])
-        rows = [
-            trial_row(ctx, t, r, robust=not (t.stage == "library" and t.grasp_id in fragile))
-            for t, r in zip(plan, results, strict=True)
-        ]
-        results = [*results, *check_results]
+        rows = lib.rows(ctx)
+        results = [*lib.results, *lib.check_results]
     else:
         if step == "est" and ids is None:
             raise ValueError("execute_task(step='est'): the G_gt grasp ids are required")
-        meshes = {"gt": _mesh(task.physical_mesh_path)}
         grasps = _grasps(task)
         T_w2c = np.asarray(task.T_w2c).reshape(4, 4)
         T_w2o_gt = T_w2c @ np.asarray(task.T_c2o_gt).reshape(4, 4)
         T_w2o_est = T_w2c @ np.asarray(task.T_c2o_est).reshape(4, 4) if task.detected else None
-        plan, results = [], []
-        if step == "est":
-            G_gt = list(ids or ())
-        else:
-            gt_plan = gt_trials(grasps, task.grasp_ids if ids is None else ids, T_w2o_gt)
-            gt_results = run_trials(gt_plan, spec, meshes, settings)
-            G_gt = library_successes(
-                {t.grasp_id: r.outcome for t, r in zip(gt_plan, gt_results, strict=True)}
-            )
-            plan, results = list(gt_plan), list(gt_results)
-        if step != "gt":
-            est_plan = est_trials(grasps, G_gt, T_w2o_gt, T_w2o_est)
-            results += run_trials(est_plan, spec, meshes, settings)
-            plan += est_plan
-        fragile = frozenset(task.fragile_ids)
-        rows = [
-            trial_row(ctx, t, r, robust=t.grasp_id not in fragile)
-            for t, r in zip(plan, results, strict=True)
-        ]
-        if T_w2o_est is None and step != "gt":
-            rows += [
-                missed_row(ctx, i, float(grasps.width_m[i]), robust=i not in fragile) for i in G_gt
-            ]
+        run = evaluation_stage(
+            grasps,
+            (ids or ()) if step == "est" else (task.grasp_ids if ids is None else ids),
+            T_w2o_gt,
+            T_w2o_est,
+            serial_executor(spec, {"gt": _mesh(task.physical_mesh_path)}, settings),
+            step=step,
+        )
+        rows = run.rows(ctx, grasps, task.fragile_ids)
+        results = list(run.results)
     return TaskOutput(
         rows=pd.DataFrame(rows) if rows else empty_rows(),
         n_trials=len(results),
         trial_wall_s=float(sum(r.wall_time_s for r in results)),
     )
-
-
-def _is_library_success(spec: TrialSpec, result: Any) -> bool:
-    return spec.stage == "library" and result.outcome == "success"
 
 
 def gt_share_key(task: EvalTask) -> EvalTask:

@@ -19,6 +19,7 @@ __all__ = [
     "RowOutcome",
     "Stage",
     "TrialOutcomeName",
+    "condition_of",
 ]
 
 TrialOutcomeName = Literal["success", "slipped", "no_contact", "collision", "error"]
@@ -47,6 +48,15 @@ Condition = Literal["gt->gt", "gt->recon", "recon->recon"]
 """Which mesh serves which purpose (``planned on -> pose estimated against``)."""
 CONDITIONS: tuple[str, ...] = ("gt->gt", "gt->recon", "recon->recon")
 """The values of :data:`Condition` (PROTOCOL.md, "Conditions")."""
+
+
+def condition_of(plan_mesh: str, est_mesh: str) -> Condition:
+    """The condition of a grasp library planned on mesh source ``plan_mesh`` and a pose
+    estimated against ``est_mesh`` (``"gt"`` or a reconstruction's name)."""
+    if plan_mesh == "gt":
+        return "gt->gt" if est_mesh == "gt" else "gt->recon"
+    return "recon->recon"
+
 
 OUTCOME_COLORS: dict[str, str] = {
     "success": "#2ca02c",

@@ -90,11 +90,10 @@ def demo_server(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def demo_data():
-    from app.cli import demo_data_kwargs
-    from app.data import InspectorData
+    from app.cli import demo_inspector_data
     from graspbench_core.demo.make import make_demo
 
-    return InspectorData(**demo_data_kwargs(make_demo().root))
+    return demo_inspector_data(make_demo().root)
 
 
 @pytest.fixture(scope="module")

@@ -379,6 +379,81 @@ def test_runner_and_inspector_give_the_same_outcomes(tmp_path, pool, ycbv_dir, g
     assert shown_robust == pytest.approx(value) or (shown_robust is None and np.isnan(value))
 
 
+def test_serve_config_without_a_store_is_the_runners_experiment(
+    tmp_path, pool, ycbv_dir, grippers_dir
+):
+    """`serve CONFIG` without a store and `run CONFIG` on a real YCB-V experiment with a
+    non-default seed, the measured YCB masses and a real reconstruction planned on: the same
+    candidate poses, the same rows in every stage (``library_on_gt`` included) and the same
+    S_est; Info names the experiment's settings."""
+    from graspbench_core.config import load_config
+    from graspbench_core.figures import s_est_table
+    from graspbench_core.grasps import GraspSet, store_candidates_path
+    from graspbench_core.runner import run_experiment
+    from graspbench_core.store import ResultsStore
+
+    from .conftest import experiment_toml
+
+    recon = ycbv_dir / "recon" / "berkeley_poisson"
+    path = experiment_toml(
+        tmp_path / "exp.toml",
+        store=tmp_path / "store",
+        objects=(6,),
+        n_candidates=10,
+        seed=5,
+        conditions=("recon->recon",),
+        results=None,
+        extra=f'[[estimators]]\nname = "gdrn_on_poisson"\nmesh = "berkeley_poisson"\n'
+        f'results = "{GDRNPP}"\n\n[trial]\nobject_mass = "ycb"\n',
+    )
+    text = path.read_text().replace(
+        "[mesh_sources]\n", f'[mesh_sources]\nberkeley_poisson = "{recon}"\n'
+    )
+    path.write_text(text)
+    cfg = load_config(path)
+    run_experiment(cfg, executor="serial")
+    stored = ResultsStore.open(cfg.store, read_only=True).read(categorical=False)
+    d = InspectorData.from_config(cfg)  # no store: the results cache of this experiment
+    assert "seed 5" in d.settings_summary() and "object_mass = ycb" in d.settings_summary()
+    assert d.gripper_names() == ["franka"]
+    assert d.conditions("gdrn_on_poisson") == ["berkeley_poisson->berkeley_poisson"]
+    s = _session(d, pool)
+    try:
+        r = s.select(
+            image=(48, 1),
+            inst=1,
+            gripper="franka",
+            estimator="gdrn_on_poisson",
+            condition="berkeley_poisson->berkeley_poisson",
+        )
+        assert r.instance.obj_id == 6 and r.plan_mesh == "berkeley_poisson"
+        runner_grasps = GraspSet.load(
+            store_candidates_path(cfg.store, "berkeley_poisson", "franka", 6)
+        )
+        np.testing.assert_array_equal(r.grasps.T_o2g, runner_grasps.T_o2g)
+        np.testing.assert_array_equal(r.grasps.width_m, runner_grasps.width_m)
+        assert "seed 5" in s.info.summary.content
+        s.evaluate_all(wait=True)
+        live = s.live.frame()
+        shown = s._s_est(s.resolved)
+    finally:
+        s.close()
+        s.client.server.stop()
+    keys = ["task_id", "stage", "grasp_id"]
+    mine = stored[stored["mesh_source"] == "berkeley_poisson"]  # (the GT library: S_gen only)
+    mine = mine[mine["stage"].isin(["library", "library_on_gt"]) | (mine["scene_id"] == 48)]
+    cols = [*keys, "outcome", "phase", "n_steps", "reason", "width_m", "settings_hash", "seed"]
+    cols += ["robust", "object_mass_kg", "condition", "estimator", "mesh_source", "est_mesh"]
+    a = mine[cols].sort_values(keys).reset_index(drop=True)
+    b = live[cols].sort_values(keys).reset_index(drop=True)
+    assert set(a["stage"]) >= {"library", "library_on_gt", "gt"}
+    assert len(a) == len(b), (a.groupby("stage").size(), b.groupby("stage").size())
+    assert a.astype(str).equals(b.astype(str)), a.compare(b)
+    table = s_est_table(mine)
+    value = float(table.loc[table["scene_id"] == 48, "s_est"].iloc[0])
+    assert shown == pytest.approx(value) or (shown is None and np.isnan(value))
+
+
 def test_bad_dataset_page_still_builds(tmp_path: Path, pool) -> None:
     d = InspectorData(tmp_path)
     s = _session(d, pool)

@@ -219,3 +219,19 @@ def test_sample_out_an_existing_folder_writes_inside_it(
     assert f"wrote {written}" in capsys.readouterr().out
     assert len(load_grasps(written)) == 3
     assert not (tmp_path / "sets.npz").exists()
+
+
+def test_serve_refuses_a_bad_experiment_file_as_run_does(tmp_path: Path, capsys) -> None:
+    """``serve CONFIG`` checks the experiment file before any server starts, with the same
+    ``file:line: key: what`` message as ``run``."""
+    from .conftest import experiment_toml
+
+    cfg = experiment_toml(tmp_path / "e.toml", store=tmp_path / "store")
+    cfg.write_text(cfg.read_text().replace("n_candidates = 12", "n_candidates = -4"))
+    assert main(["run", str(cfg), "--executor", "serial"]) == 1
+    run_err = _one_line_error(capsys, str(cfg), "n_candidates")
+    assert main(["serve", str(cfg), "--port", "0"]) == 1
+    serve_err = _one_line_error(capsys, str(cfg), "n_candidates")
+    assert serve_err.split(":", 1)[1] == run_err.split(":", 1)[1]
+    assert main(["serve", str(cfg), "--dataset", str(tmp_path)]) == 1
+    _one_line_error(capsys, "--dataset", "cannot be combined")

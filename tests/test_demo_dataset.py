@@ -23,6 +23,7 @@ from graspbench_core.bop import (
     read_scene_gt_info,
 )
 from graspbench_core.config import load_config
+from graspbench_core.demo.generate import CONFIG_N_CANDIDATES
 from graspbench_core.demo.make import CONFIG_FILE, METADATA_FILE, make_demo
 from graspbench_core.demo.objects import YCBV_OBJECTS, build_proxies, build_proxy
 from graspbench_core.demo.reconstructions import (
@@ -447,7 +448,7 @@ def test_reconstruction_libraries_are_read_both_ways(demo: Path, tmp_path: Path)
     cut = text.index("[dataset]")
     cfg_text = 'objects = [14]\ngrippers = ["robotiq_2f_85"]\nconditions = []\n\n' + text[
         cut:
-    ].replace("n_candidates = 200", "n_candidates = 16")
+    ].replace(f"n_candidates = {CONFIG_N_CANDIDATES}", "n_candidates = 16")
     cfg_text = cfg_text.replace('store = "runs/demo"', f'store = "{tmp_path / "store"}"')
     path = demo / "both_readings.toml"
     path.write_text(cfg_text)

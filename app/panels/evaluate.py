@@ -31,10 +31,15 @@ class EvaluatePanel:
             self.status: viser.GuiMarkdownHandle = gui.add_markdown("")
         self.button.on_click(lambda e: on_evaluate() if e.client is not None else None)
 
-    def set_progress(self, done: int, total: int) -> None:
-        """Show ``done`` of ``total`` trials."""
-        self.progress.value = float(100.0 * done / max(total, 1))
-        self.status.content = f"{done}/{total} trials"
+    def set_progress(self, fraction: float, text: str) -> None:
+        """Show a step's progress: ``fraction`` (0-1) on the bar, ``text`` below it."""
+        self.progress.value = float(100.0 * min(max(fraction, 0.0), 1.0))
+        self.status.content = text
+
+    def clear(self) -> None:
+        """No evaluation shown: an empty bar and status."""
+        self.progress.value = 0.0
+        self.status.content = ""
 
     def set_running(self, running: bool) -> None:
         """Disable the button while an evaluation runs."""
