@@ -456,11 +456,11 @@ class InspectorData:
 
     # ---- queries --------------------------------------------------------------------------
     def gripper_names(self) -> list[str]:
-        """The experiment's grippers; without one every registry gripper (those whose model is
-        missing are still listed, and fail when chosen, with the reason shown)."""
-        if self.experiment is not None:
-            return list(self.experiment.grippers)
-        return list(GRIPPER_NAMES)
+        """Every registry gripper, the experiment's first (the others are evaluated with the
+        experiment's settings too); those whose model is missing are still listed (and fail
+        when chosen, with the reason shown)."""
+        first = list(self.experiment.grippers) if self.experiment is not None else []
+        return list(dict.fromkeys([*first, *GRIPPER_NAMES]))
 
     def mesh_sources(self) -> list[str]:
         """``gt`` and the reconstruction methods found in ``--recon``."""

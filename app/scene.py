@@ -55,21 +55,37 @@ COLOR_EST = (225, 30, 30)
 """The object at the estimated pose (semi-transparent, never collides)."""
 COLOR_EST_GRIPPER = (185, 35, 35)
 """The gripper executing the grasp at the estimated pose (a darker red than the EST object)."""
-EST_OPACITY = 0.5
+EST_OPACITY = 0.22
+"""The estimate's faint fill; its red wireframe (:data:`EST_WIRE_FACES`) keeps it apart from the
+GT at any error (a translucent red inside a green object alone blends into brown)."""
+EST_WIRE_FACES = 700
+"""The estimate's wireframe is drawn on a copy decimated to about this many faces."""
+CONTEXT_COLOR = (170, 170, 178)
+CONTEXT_OPACITY = 0.18
+"""The image's other objects: faded grey, so they never hide the grasp."""
+AXES_COLOR = (90, 90, 100)
+"""The world axes (off by default): neutral, never the outcome colours."""
 GHOST_OPACITY = 0.18
 GT_TRANSLUCENT_OPACITY = 0.3
 """The GT object's opacity when drawn translucent (on request, and while the overlay is on)."""
 GT_STYLES: tuple[str, ...] = ("solid", "translucent", "wireframe")
 """How the GT object is drawn."""
-PARTS: tuple[str, ...] = ("gt", "est", "context", "candidates", "ghost")
+PARTS: tuple[str, ...] = (
+    "gt", "est", "context", "candidates", "ghost", "gripper", "axes",
+)  # fmt: skip
 """What the view's toggles show or hide: the GT object, the estimate (object, its label and the
-error line), the image's other objects, the grasp candidates, the ghost gripper at the GT pose."""
+error line), the image's other objects, the grasp candidates, the ghost gripper at the GT pose,
+the executing gripper, the world axes."""
+PARTS_SHOWN_AT_START: dict[str, bool] = {p: p != "axes" for p in PARTS}
+"""Every part but the world axes."""
 _PART_NODES: dict[str, tuple[str, ...]] = {
-    "gt": ("object_gt", "label_gt"),
-    "est": ("object_est", "label_est", "error_line"),
+    "gt": ("object_gt", "label_gt", "leader_gt"),
+    "est": ("object_est", "object_est_wire", "label_est", "leader_est", "error_line"),
     "context": (),  # every ctx:* node
     "candidates": ("candidates", "selected"),
     "ghost": ("gripper_gt",),
+    "gripper": ("gripper_est",),
+    "axes": ("world", "world_labels"),
 }
 ERROR_LINE_COLOR = (20, 20, 20)
 CONTACT_COLOR = (255, 140, 0)
@@ -198,7 +214,7 @@ class SceneView:
         self._gripper_key: Any = None
         self._glyph = grasp_glyph()
         self.gripper_pose: NDArray[np.float64] | None = None
-        self.shown: dict[str, bool] = dict.fromkeys(PARTS, True)
+        self.shown: dict[str, bool] = dict(PARTS_SHOWN_AT_START)
         """Which :data:`PARTS` are visible (the view's toggles)."""
         self.gt_style = "solid"
         self._overlay_on = False
@@ -210,9 +226,22 @@ class SceneView:
     def _add_static(self) -> None:
         # shadows cost most of a software-rendered frame (headless browsers, VMs): off
         self.scene.configure_default_lights(enabled=True, cast_shadow=False)
-        self._nodes["world"] = self.scene.add_frame(
-            "/world_axes", axes_length=0.1, axes_radius=0.003
+        axes = np.stack([np.zeros((3, 3)), 0.1 * np.eye(3)], axis=1)  # (3 axes, 2 ends, xyz)
+        self._nodes["world"] = self.scene.add_line_segments(
+            "/world_axes",
+            axes.astype(np.float32),
+            AXES_COLOR,
+            thickness=2.0,
+            thickness_units="screen",
+            visible=self.shown["axes"],
         )
+        self._nodes["world_labels"] = self.scene.add_frame(
+            "/world_axes_labels", show_axes=False, visible=self.shown["axes"]
+        )
+        for name, tip in zip("xyz", axes[:, 1], strict=True):
+            self.scene.add_label(
+                f"/world_axes_labels/{name}", f"world {name}", position=tuple(tip * 1.1)
+            )
         self._nodes["grid"] = self.scene.add_grid(
             "/ground", width=1.0, height=1.0, cell_size=0.05, plane="xy"
         )
@@ -239,8 +268,9 @@ class SceneView:
     def set_context(
         self, meshes: Sequence[tuple[str, trimesh.Trimesh, NDArray[np.float64]]]
     ) -> None:
-        """The image's other objects, light grey, at their GT poses: ``(label, mesh, T_w2o)``
-        each, drawn as the node ``/context/<label>`` (the previous context is removed)."""
+        """The image's other objects, faded translucent grey and unlabelled, at their GT poses:
+        ``(label, mesh, T_w2o)`` each, drawn as the node ``/context/<label>`` (the previous
+        context is removed)."""
         for key in [k for k in self._nodes if k.startswith("ctx:")]:
             self._remove(key)
         for label, mesh, T_w2o in meshes:
@@ -249,7 +279,8 @@ class SceneView:
                 f"/context/{label}",
                 np.asarray(mesh.vertices, dtype=np.float32),
                 np.asarray(mesh.faces, dtype=np.uint32),
-                color=(205, 205, 210),
+                color=CONTEXT_COLOR,
+                opacity=CONTEXT_OPACITY,
                 wxyz=wxyz,
                 position=pos,
                 visible=self.shown["context"],
@@ -263,10 +294,10 @@ class SceneView:
         T_w2o_gt: NDArray[np.float64],
         T_w2o_est: NDArray[np.float64],
     ) -> None:
-        """The physical object (green, GT pose) and the estimate (red, semi-transparent), each
-        with its in-view legend label."""
-        self._remove("label_est")  # a child of the object node: removed first
-        self._remove("object_est")
+        """The physical object (green, GT pose) and the estimate (a red wireframe over a faint
+        red fill), with their labels offset apart on leader lines."""
+        for key in ("label_est", "leader_est", "object_est_wire", "object_est"):
+            self._remove(key)  # children of the object node first
         self._gt = (gt_mesh, np.asarray(T_w2o_gt, dtype=np.float64))
         self._draw_gt()
         wxyz, pos = wxyz_xyz(T_w2o_est)
@@ -280,11 +311,40 @@ class SceneView:
             position=pos,
             visible=self.shown["est"],
         )
-        self._nodes["label_est"] = self.scene.add_label(
-            "/object_est/label",
-            "EST: estimated pose (red)",
-            anchor="bottom-left",
+        wire = _decimated(est_mesh, EST_WIRE_FACES)
+        self._nodes["object_est_wire"] = self._mesh(
+            "/object_est/wire",
+            np.asarray(wire.vertices, dtype=np.float32),
+            np.asarray(wire.faces, dtype=np.uint32),
+            color=COLOR_EST,
+            wireframe=True,
             visible=self.shown["est"],
+        )
+        self._size_m = float(np.linalg.norm(gt_mesh.extents))
+        self._add_label("est", "EST: estimated pose (red outline)", est_mesh, direction=+1.0)
+
+    def _add_label(self, which: str, text: str, mesh: trimesh.Trimesh, direction: float) -> None:
+        """A label of object ``which`` (``gt`` / ``est``, a child of its node) offset up and to
+        one side (``direction`` +1 / -1 along the object's x) of its top, on a leader line from
+        the top, so the two labels never sit on each other."""
+        top = np.array([0.0, 0.0, float(mesh.bounds[1][2])])
+        size = float(np.linalg.norm(mesh.extents))
+        tip = top + np.array([direction * 0.6 * size, 0.0, 0.5 * size])
+        parent = f"/object_{which}"
+        self._nodes[f"leader_{which}"] = self.scene.add_line_segments(
+            f"{parent}/leader",
+            np.array([[top, tip]], dtype=np.float32),
+            COLOR_GT if which == "gt" else COLOR_EST,
+            thickness=1.5,
+            thickness_units="screen",
+            visible=self.shown[which],
+        )
+        self._nodes[f"label_{which}"] = self.scene.add_label(
+            f"{parent}/label",
+            text,
+            position=tuple(tip),
+            anchor="bottom-left" if direction > 0 else "bottom-right",
+            visible=self.shown[which],
         )
 
     def _draw_gt(self) -> None:
@@ -297,6 +357,7 @@ class SceneView:
         if node is not None:  # keep a replay's pose
             T_w2o = make_transform(_wxyz_to_matrix(node.wxyz), np.asarray(node.position))
         self._remove("label_gt")
+        self._remove("leader_gt")
         self._remove("object_gt")
         style = self.effective_gt_style()
         wxyz, pos = wxyz_xyz(T_w2o)
@@ -311,12 +372,7 @@ class SceneView:
             position=pos,
             visible=self.shown["gt"],
         )
-        self._nodes["label_gt"] = self.scene.add_label(
-            "/object_gt/label",
-            "GT: true pose (green)",
-            anchor="bottom-right",
-            visible=self.shown["gt"],
-        )
+        self._add_label("gt", "GT: true pose (green)", mesh, direction=-1.0)
 
     def effective_gt_style(self) -> str:
         """The GT object's style as drawn now."""
@@ -340,7 +396,7 @@ class SceneView:
         keys = _PART_NODES[part] or tuple(k for k in self._nodes if k.startswith("ctx:"))
         for key in keys:
             node = self._nodes.get(key)
-            if node is not None and not (part == "ghost" and self._gripper_hidden):
+            if node is not None and not (part in ("ghost", "gripper") and self._gripper_hidden):
                 node.visible = bool(visible)
         if part == "est":
             node = self._nodes.get("error_label")
@@ -465,7 +521,7 @@ class SceneView:
         if self._gripper_key != display.spec.name:
             self._build_gripper(display)
         self._gripper_hidden = False
-        self._nodes["gripper_est"].visible = True
+        self._nodes["gripper_est"].visible = self.shown["gripper"]
         self._nodes["gripper_gt"].visible = self.shown["ghost"]
         self.set_gripper_pose(T_w2g_est, link_poses)
         self._nodes["gripper_gt"].wxyz, self._nodes["gripper_gt"].position = wxyz_xyz(T_w2g_gt)
@@ -482,7 +538,8 @@ class SceneView:
             ("gripper_gt", self._ghost_nodes, GHOST_OPACITY, COLOR_GT),
         ):
             self._nodes[root] = self.scene.add_frame(
-                f"/{root}", axes_length=0.03, axes_radius=0.0015, show_axes=root == "gripper_est"
+                f"/{root}",
+                show_axes=False,  # RGB axes would read as outcome colours
             )
             for i, lm in enumerate(display.meshes):
                 h = self._mesh(
@@ -674,6 +731,16 @@ def distance_rgb(d_mm: NDArray[np.float64], scale_mm: float) -> NDArray[np.uint8
     return np.stack(
         [255 * u, 60 * (1 - np.abs(2 * u - 1)), 255 * (1 - u), np.full_like(u, 255)], axis=1
     ).astype(np.uint8)
+
+
+def _decimated(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
+    """A copy of ``mesh`` with about ``faces`` faces (itself when already that small)."""
+    if len(mesh.faces) <= faces:
+        return mesh
+    try:
+        return mesh.simplify_quadric_decimation(face_count=faces)
+    except Exception:  # no decimation backend: the full mesh's wireframe
+        return mesh
 
 
 def _wxyz_to_matrix(wxyz: Any) -> NDArray[np.float64]:

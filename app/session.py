@@ -12,7 +12,9 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -48,6 +50,11 @@ from .trial_story import story_markdown, trial_story
 __all__ = ["ClientSession", "SessionOptions"]
 
 log = logging.getLogger(__name__)
+
+CAMERA_MOVED_M = 1e-3
+"""The browser's camera this far (m) from where the page put it: the user moved it."""
+CAMERA_ECHO_S = 1.0
+"""Camera updates this soon (s) after the page placed the camera are the browser's echo."""
 
 
 @dataclass(frozen=True)
@@ -146,8 +153,16 @@ class ClientSession:
             on_frame=self.frame_grasp,
             on_follow=self._on_follow,
         )
-        self._follow = False
-        """Re-frame the camera on every selection change (off: keep the user's view)."""
+        self._follow = True
+        """Re-frame the camera on every selection change; turned off when the user moves the
+        camera (and on again with the View folder's checkbox)."""
+        self._framed: tuple[np.ndarray, np.ndarray] | None = None
+        """``(position, look_at)`` of the camera as this page last placed it."""
+        self._framed_key: tuple[object, ...] | None = None
+        self._framed_at = 0.0
+        cam = getattr(client, "camera", None)
+        if cam is not None and hasattr(cam, "on_update"):
+            cam.on_update(lambda c: self._on_camera_moved(c.position, c.look_at))
         self.eval_panel = EvaluatePanel(gui, on_evaluate=self.evaluate_all)
         self.export_panel = ExportPanel(gui, on_export=self.export)
         self.plots: PlotsPanel | None = None
@@ -527,7 +542,7 @@ class ClientSession:
                 view.clear_error_marker()
                 view.set_gripper(None, None, None, None)
                 view.clear_candidates()
-                self._place_camera(T, first or self._follow, self._diameter(inst.obj_id))
+                self._frame_selection(r, force=first)
                 return
             obj_key = (s.image, inst.inst, r.est_mesh)
             if self._shown.get("object") != obj_key:
@@ -539,9 +554,6 @@ class ClientSession:
                     est = gt
                 view.set_objects(gt, est, r.poses.T_w2o_gt, r.poses.T_w2o_est)
                 self._shown["object"] = obj_key
-                self._place_camera(
-                    r.poses.T_w2o_gt, first or self._follow, self._diameter(inst.obj_id)
-                )
             else:
                 view.move_gt(r.poses.T_w2o_gt)
                 view.move_est(r.poses.T_w2o_est)
@@ -554,6 +566,7 @@ class ClientSession:
             else:
                 view.set_gripper(None, None, None, None)
             self._update_candidates(r)
+            self._frame_selection(r, force=first)
 
     @staticmethod
     def _error_text(r: Resolved) -> str:
@@ -589,22 +602,47 @@ class ClientSession:
         except (AttributeError, ValueError):
             return 0.15
 
-    def _place_camera(self, T_w2o: np.ndarray, force: bool, diameter_m: float) -> None:
-        if not force:
+    def _frame_selection(self, r: Resolved, *, force: bool = False) -> None:
+        """Frame the selected object and the gripper executing the grasp, from the image
+        camera's side, when the selection changed (or ``force``) and the page follows it."""
+        inst = r.instance
+        if inst is None or not (force or self._follow):
             return
+        s = r.selection
+        key = (s.image, s.inst, s.gripper, s.estimator, s.condition, s.grasp, s.execute_at)
+        if key == self._framed_key and not force:
+            return
+        self._framed_key = key
+        T_w2o = r.poses.T_w2o_gt if r.poses is not None else inst.T_w2c @ inst.T_c2o_gt
+        points = [np.asarray(T_w2o)[:3, 3]]
+        if r.T_w2g_exec is not None:
+            points.append(np.asarray(r.T_w2g_exec)[:3, 3])
+        if r.poses is not None:
+            points.append(np.asarray(r.poses.T_w2o_est)[:3, 3])
+        self._place_camera(np.mean(points, axis=0), self._diameter(inst.obj_id), points)
+
+    def _place_camera(
+        self, target: np.ndarray, diameter_m: float, points: Sequence[np.ndarray] = ()
+    ) -> None:
         cam = getattr(self.client, "camera", None)
         if cam is None:
             return
         inst = self.resolved.instance
-        pos, target = look_from(
-            T_w2o,
-            max(0.5, 4.0 * diameter_m),  # the object and a gripper around it
+        spread = max((float(np.linalg.norm(p - target)) for p in points), default=0.0)
+        T = np.eye(4)
+        T[:3, 3] = target
+        pos, look = look_from(
+            T,
+            # the object, the gripper around it (about 0.12 m) and the estimate
+            max(0.3, 2.6 * max(diameter_m, 0.12) + 2.0 * spread),
             None if inst is None else np.asarray(inst.T_w2c)[:3, 3],
         )
         try:
             cam.position = pos
-            cam.look_at = target
+            cam.look_at = look
             cam.up_direction = (0.0, 0.0, 1.0)
+            self._framed = (np.asarray(pos, float), np.asarray(look, float))
+            self._framed_at = time.monotonic()
         except Exception:  # a client without a camera yet (export server)
             log.debug("camera placement failed", exc_info=True)
 
@@ -762,6 +800,24 @@ class ClientSession:
 
     def _on_follow(self, on: bool) -> None:
         self._follow = on
+        if on:
+            self._framed_key = None
+            with self._lock:
+                self._frame_selection(self.resolved, force=True)
+
+    def _on_camera_moved(self, position: Any, look_at: Any) -> None:
+        """The browser's camera changed: when it is not where this page put it, the user moved
+        it, and selection changes stop re-framing (until *Re-frame on selection change*)."""
+        framed = self._framed
+        if framed is None or not self._follow:
+            return
+        if time.monotonic() - self._framed_at < CAMERA_ECHO_S:
+            return  # the browser reporting the placement itself, one message at a time
+        moved = np.linalg.norm(np.asarray(position, float) - framed[0]) > CAMERA_MOVED_M
+        turned = np.linalg.norm(np.asarray(look_at, float) - framed[1]) > CAMERA_MOVED_M
+        if moved or turned:
+            self._follow = False
+            self.view_panel.follow.value = False
 
     def frame_grasp(self) -> bool:
         """Point the camera at the selected grasp (False when there is none)."""

@@ -415,7 +415,7 @@ def test_serve_config_without_a_store_is_the_runners_experiment(
     stored = ResultsStore.open(cfg.store, read_only=True).read(categorical=False)
     d = InspectorData.from_config(cfg)  # no store: the results cache of this experiment
     assert "seed 5" in d.settings_summary() and "object_mass = ycb" in d.settings_summary()
-    assert d.gripper_names() == ["franka"]
+    assert d.gripper_names()[0] == "franka"
     assert d.conditions("gdrn_on_poisson") == ["berkeley_poisson->berkeley_poisson"]
     s = _session(d, pool)
     try:
@@ -694,7 +694,8 @@ def test_view_toggles_styles_and_the_error_line(data, pool) -> None:
         assert not nodes["error_line"].visible and not nodes["gripper_gt"].visible
         assert not nodes["candidates"].visible and not nodes["selected"].visible
         assert all(not n.visible for k, n in nodes.items() if k.startswith("ctx:"))
-        assert nodes["gripper_est"].visible  # the executing gripper always shows
+        assert not nodes["gripper_est"].visible  # hideable while inspecting
+        assert not nodes["object_est_wire"].visible and not nodes["label_est"].visible
         s.select(inst=1)  # rebuilt nodes keep the toggles
         assert not s.view._nodes["object_gt"].visible
         assert all(not n.visible for k, n in s.view._nodes.items() if k.startswith("ctx:"))
@@ -717,21 +718,34 @@ def test_view_toggles_styles_and_the_error_line(data, pool) -> None:
         s.client.server.stop()
 
 
-def test_camera_stays_unless_asked_and_frames_the_grasp(data, pool) -> None:
-    """Issue 14 item 3: a selection change keeps the user's camera; "Frame the grasp" looks at
-    the executed TCP; "Re-frame on selection change" follows the selection."""
+def test_camera_frames_each_selection_until_the_user_moves_it(data, pool) -> None:
+    """A selection change frames the object and the gripper (both in front of the camera,
+    within 1 m); once the user moved the camera it stays; "Frame the grasp" looks at the
+    executed TCP; "Re-frame on selection change" frames again."""
     s = _session(data, pool)
     try:
         s.client.camera = cam = _Camera()
-        s.select(inst=1)
+        r = s.select(inst=1)
+        look = np.asarray(cam.look_at)
+        assert tuple(cam.position) != (1.0, 2.0, 3.0)
+        view = look - np.asarray(cam.position)
+        for p in (r.poses.T_w2o_gt[:3, 3], r.T_w2g_exec[:3, 3]):
+            d = p - np.asarray(cam.position)
+            assert np.dot(d, view) > 0.8 * np.linalg.norm(d) * np.linalg.norm(view)
+            assert np.linalg.norm(d) < 1.0
+        s._framed_at -= 10.0  # later than the browser's echo of the placement
+        s._on_camera_moved(cam.position, cam.look_at)  # the echo: still following
+        assert s._follow
+        cam.position = (1.0, 2.0, 3.0)  # the user orbits away
+        s._on_camera_moved(cam.position, cam.look_at)
+        assert not s._follow and not s.view_panel.follow.value
         s.select(grasp=2)
         assert cam.position == (1.0, 2.0, 3.0)
         assert s.frame_grasp()
         np.testing.assert_allclose(cam.look_at, s.resolved.T_w2g_exec[:3, 3])
         assert 0.2 < np.linalg.norm(np.asarray(cam.position) - cam.look_at) < 1.0
-        s._on_follow(True)
         cam.position = (1.0, 2.0, 3.0)
-        s.select(inst=0)
+        s._on_follow(True)
         assert tuple(cam.position) != (1.0, 2.0, 3.0)
     finally:
         s.close()
@@ -861,7 +875,8 @@ def test_pages_open_on_grasps_that_hold_at_gt_and_fail_at_the_estimate(
         got = a.selection
         assert (got.image, got.inst, got.gripper, got.estimator, got.condition) == want
         _shows_the_effect(a)
-        np.testing.assert_allclose(cam.look_at, a.resolved.poses.T_w2o_gt[:3, 3])  # moved too
+        # the camera moved too: onto the object (and the gripper beside it)
+        assert np.linalg.norm(np.asarray(cam.look_at) - a.resolved.poses.T_w2o_gt[:3, 3]) < 0.1
         assert "First view" in a.info.first_view.content
         assert f"{found.n_est_fail} of {found.n_gt_success}" in a.info.first_view.content
         assert b.selection == chosen

@@ -14,6 +14,7 @@ from ..scene import (
     COLOR_GT,
     CONTACT_COLOR,
     GT_STYLES,
+    PARTS_SHOWN_AT_START,
     PENETRATION_COLOR,
     SELECTED_COLOR,
     UNTESTED_COLOR,
@@ -27,6 +28,8 @@ PART_LABELS: dict[str, str] = {
     "context": "Other objects",
     "candidates": "Candidates",
     "ghost": "Ghost gripper at GT",
+    "gripper": "Executing gripper",
+    "axes": "World axes",
 }
 """The toggle of each of :data:`app.scene.PARTS`."""
 
@@ -43,7 +46,7 @@ def legend_html() -> str:
     """What each colour of the 3D view means (``data-legend`` for tests)."""
     items = [
         _swatch(COLOR_GT, "GT object: the physical object, true pose"),
-        _swatch(COLOR_EST, "estimate: the object at the estimated pose", opacity=0.5),
+        _swatch(COLOR_EST, "estimate: the object at the estimated pose (red outline)"),
         _swatch(COLOR_EST_GRIPPER, "gripper executing the grasp (at the estimate)"),
         _swatch(COLOR_GT, "ghost gripper: the same grasp at the GT pose", opacity=0.25),
         _swatch(SELECTED_COLOR, "selected candidate"),
@@ -80,7 +83,7 @@ class ViewPanel:
         with gui.add_folder("View", expand_by_default=False):
             self.toggles: dict[str, viser.GuiCheckboxHandle] = {}
             for part, label in PART_LABELS.items():
-                box = gui.add_checkbox(label, initial_value=True)
+                box = gui.add_checkbox(label, initial_value=PARTS_SHOWN_AT_START[part])
                 box.on_update(
                     lambda e, part=part: (
                         on_toggle(part, bool(e.target.value)) if e.client is not None else None
@@ -98,8 +101,9 @@ class ViewPanel:
             )
             self.follow = gui.add_checkbox(
                 "Re-frame on selection change",
-                initial_value=False,
-                hint="off: the camera stays where you put it when the selection changes",
+                initial_value=True,
+                hint="frame the object and the gripper on every selection change; turns off "
+                "when you move the camera (tick it to frame again)",
             )
             self.legend = gui.add_html(legend_html())
         self.gt_style.on_update(
