@@ -635,31 +635,57 @@ class SceneView:
         link_poses: Mapping[str, NDArray[np.float64]] | None,
         T_w2o: NDArray[np.float64] | None,
         contacts_w: NDArray[np.float64] | None = None,
+        contact_parts: Sequence[str] = (),
     ) -> None:
         """One replay frame: gripper pose and links, physical object pose, and the frame's
-        gripper-object contact points (world frame, m; orange dots; None or empty: none)."""
+        gripper-object contact points (world frame, m; orange dots labelled with the touching
+        part, drawn over the meshes; None or empty: none)."""
         self.set_gripper_pose(T_w2g, link_poses)
         if T_w2o is not None:
             self.move_gt(T_w2o)
-        self.set_contacts(contacts_w)
+        self.set_contacts(contacts_w, contact_parts)
 
-    def set_contacts(self, contacts_w: NDArray[np.float64] | None) -> None:
-        """The contact points of the frame shown (orange), or none."""
+    def set_contacts(
+        self, contacts_w: NDArray[np.float64] | None, parts: Sequence[str] = ()
+    ) -> None:
+        """The contact points of the frame shown (orange dots, each labelled ``● part`` on top
+        of the meshes: a point on a finger's inner face is otherwise hidden by the finger), or
+        none."""
         pts = None if contacts_w is None else np.asarray(contacts_w, dtype=np.float32)
-        if pts is None or not len(pts):
+        pts = None if pts is None else pts.reshape(-1, 3)
+        n = 0 if pts is None else len(pts)
+        labels = [k for k in self._nodes if k.startswith("contact_label:")]
+        for key in labels[n:]:
+            self._remove(key)
+        if pts is None or not n:
             node = self._nodes.get("contacts")
             if node is not None:
                 node.visible = False
             return
+        for k, xyz in enumerate(pts):
+            text = f"● {parts[k]}" if k < len(parts) else "●"
+            key = f"contact_label:{k}"
+            node = self._nodes.get(key)
+            if node is not None and node.text == text:
+                node.position = tuple(float(v) for v in xyz)
+                continue
+            self._remove(key)
+            self._nodes[key] = self.scene.add_label(
+                f"/contact_labels/{k}",
+                text,
+                position=tuple(float(v) for v in xyz),
+                anchor="center-left",
+                font_screen_scale=0.8,
+            )
         node = self._nodes.get("contacts")
-        if node is not None and len(node.points) == len(pts):
-            node.points = pts.reshape(-1, 3)
+        if node is not None and len(node.points) == n:
+            node.points = pts
             node.visible = True
             return
         self._remove("contacts")
         self._nodes["contacts"] = self.scene.add_point_cloud(
             "/contacts",
-            pts.reshape(-1, 3),
+            pts,
             CONTACT_COLOR,
             point_size=0.006,
             point_shape="circle",

@@ -40,17 +40,20 @@ from .panels import (
     TrialPanel,
     ViewPanel,
     WhatIfPanel,
+    compact_legend_html,
 )
 from .replay import ReplayPlayer, phase_starts
 from .scene import SceneView, frame_grasp, look_from, outcome_rgb
 from .state import GraspOutcomes, Resolved, Selection, filter_grasps, resolve, store_condition
 from .trial_pool import TrialPool
-from .trial_story import story_markdown, trial_story
+from .trial_story import story_markdown, story_reason, trial_story
 
 __all__ = ["ClientSession", "SessionOptions"]
 
 log = logging.getLogger(__name__)
 
+PANEL_WIDTH_PX = 380
+"""The control panel's width: at 1024 px the 3D view keeps 63 % of the window."""
 CAMERA_MOVED_M = 1e-3
 """The browser's camera this far (m) from where the page put it: the user moved it."""
 CAMERA_ECHO_S = 1.0
@@ -122,37 +125,54 @@ class ClientSession:
         gui = client.gui
         try:
             gui.main_panel.dock_right()
-            gui.main_panel.set_width(400)
+            gui.main_panel.set_width(PANEL_WIDTH_PX)
         except Exception:  # placement is cosmetic (and absent on export scenes)
             log.debug("main panel placement failed", exc_info=True)
         estimators = [*data.estimators, WHAT_IF]
         grippers = data.gripper_names()
-        self.info = InfoPanel(gui, summary=data.summary() + "\n\n" + data.settings_summary())
-        self.select_panel = SelectionPanel(
-            gui,
-            images=data.images,
-            grippers=grippers,
-            estimators=estimators,
-            on_change=self._on_select,
-        )
-        self.whatif = WhatIfPanel(gui, on_change=self._on_what_if)
-        self.trial_panel = TrialPanel(
-            gui,
-            on_run=self.run_trial,
-            on_seek=self.seek,
-            on_play=self._on_play,
-            on_speed=self._on_speed,
-            on_phase_step=self.step_phase,
-            on_loop=self._on_loop,
-            on_pause_on_contact=self._on_pause_on_contact,
-        )
-        self.view_panel = ViewPanel(
-            gui,
-            on_toggle=self.set_visible,
-            on_style=self.set_gt_style,
-            on_frame=self.frame_grasp,
-            on_follow=self._on_follow,
-        )
+        # one panel, three tabs: what a person needs first (run the grasp, see its outcome,
+        # choose it) on "Grasp"; the charts on "Charts" (not a second panel: the 3D view keeps
+        # its width); everything else on "Details"
+        self.tabs = gui.add_tab_group()
+        self.grasp_tab = self.tabs.add_tab("Grasp")
+        self.charts_tab = self.tabs.add_tab("Charts")
+        self.details_tab = self.tabs.add_tab("Details")
+        with self.grasp_tab:
+            self.legend = gui.add_html(compact_legend_html())
+            self.trial_panel = TrialPanel(
+                gui,
+                on_run=self.run_trial,
+                on_seek=self.seek,
+                on_play=self._on_play,
+                on_speed=self._on_speed,
+                on_phase_step=self.step_phase,
+                on_loop=self._on_loop,
+                on_pause_on_contact=self._on_pause_on_contact,
+                replay=False,
+            )
+            self.select_panel = SelectionPanel(
+                gui,
+                images=data.images,
+                grippers=grippers,
+                estimators=estimators,
+                on_change=self._on_select,
+            )
+            self.trial_panel.build_replay(gui)
+        with self.details_tab:
+            self.info = InfoPanel(gui, summary=data.summary() + "\n\n" + data.settings_summary())
+            self.whatif = WhatIfPanel(gui, on_change=self._on_what_if)
+            self.view_panel = ViewPanel(
+                gui,
+                on_toggle=self.set_visible,
+                on_style=self.set_gt_style,
+                on_frame=self.frame_grasp,
+                on_follow=self._on_follow,
+            )
+            self.eval_panel = EvaluatePanel(gui, on_evaluate=self.evaluate_all)
+            self.overlay = OverlayPanel(
+                gui, methods=list(data.recon_dirs), on_change=lambda m: self.set_overlay(m)
+            )
+            self.export_panel = ExportPanel(gui, on_export=self.export)
         self._follow = True
         """Re-frame the camera on every selection change; turned off when the user moves the
         camera (and on again with the View folder's checkbox)."""
@@ -163,15 +183,11 @@ class ClientSession:
         cam = getattr(client, "camera", None)
         if cam is not None and hasattr(cam, "on_update"):
             cam.on_update(lambda c: self._on_camera_moved(c.position, c.look_at))
-        self.eval_panel = EvaluatePanel(gui, on_evaluate=self.evaluate_all)
-        self.export_panel = ExportPanel(gui, on_export=self.export)
         self.plots: PlotsPanel | None = None
-        self.charts_panel = (
-            ChartsPanel(gui, on_open=self.open_charts) if self.options.charts else None
-        )
-        self.overlay = OverlayPanel(
-            gui, methods=list(data.recon_dirs), on_change=lambda m: self.set_overlay(m)
-        )
+        with self.charts_tab:
+            self.charts_panel = (
+                ChartsPanel(gui, on_open=self.open_charts) if self.options.charts else None
+            )
         self.player = ReplayPlayer(self._show_frame)
         self.player.on_pause = lambda: self.trial_panel.set_playing(False)
 
@@ -711,9 +727,10 @@ class ClientSession:
         # every phase on the timeline, even when the replay paused (first contact) before the
         # trial had simulated them
         self.trial_panel.show_phases(phase_starts(frames), len(frames), max(self.player.index, 0))
+        reason = story_reason(story, out.outcome)
         self.trial_panel.finished(
             out.outcome,
-            out.reason,
+            f"{reason} (trial: {out.reason})" if reason and out.reason else reason or out.reason,
             stored=stored,
             timing=timing,
             whole_lift=whole_lift,
@@ -745,7 +762,9 @@ class ClientSession:
         links = display.link_poses(frame.joint_q) if display is not None else None
         contacts = np.array([xyz for _, xyz in frame.contacts], dtype=np.float64).reshape(-1, 3)
         with self.client.atomic():
-            self.view.apply_frame(frame.T_w2g, links, frame.T_w2o, contacts)
+            self.view.apply_frame(
+                frame.T_w2g, links, frame.T_w2o, contacts, [part for part, _ in frame.contacts]
+            )
         total = 0.0  # progress bar: only while the trial still runs (frames being streamed)
         job = self.trial.job if self.trial is not None else None
         if job is not None and not job.done.is_set():
@@ -970,6 +989,7 @@ class ClientSession:
                     on_pick=self._on_pick,
                     df=self._rows_for_plots(),
                     resolved=self.resolved,
+                    container=self.charts_tab,
                 )
                 if self.charts_panel is not None:
                     self.charts_panel.opened()

@@ -16,9 +16,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from graspbench_core.tolerances import tol
 from graspbench_core.trial import TrialFrame
 
-__all__ = ["PhaseMotion", "TrialStory", "phase_motions", "story_markdown", "trial_story"]
+__all__ = [
+    "PhaseMotion",
+    "TrialStory",
+    "phase_motions",
+    "story_markdown",
+    "story_reason",
+    "trial_story",
+]
 
 
 @dataclass(frozen=True)
@@ -125,3 +133,50 @@ def story_markdown(story: TrialStory) -> str:
             for p in story.phases
         ]
     return "\n".join(lines)
+
+
+def _fingers(n: int) -> str:
+    return f"{n} finger{'' if n == 1 else 's'}"
+
+
+def story_reason(story: TrialStory, outcome: str) -> str:
+    """The outcome label's reason, in the words of the story it stands beside (the outcome is
+    the paper's; the reason carries the nuance): a ``no_contact`` whose object a finger pushed
+    away says so, with who touched when and how far the object went."""
+    close = next((p for p in story.phases if p.phase == "close"), None)
+    moved_mm = close.moved_mm if close is not None else float("nan")
+    n = story.fingers_at_end
+    touch = story.first_touch
+    if outcome == "no_contact":
+        if touch is None:
+            return "nothing touched the object: the fingers closed on air"
+        part, t_s, _ = touch
+        if math.isfinite(moved_mm) and moved_mm > tol.pushed_away_m * 1e3:
+            turned = f" and turned {close.turned_deg:.0f} deg" if close is not None else ""
+            return (
+                f"pushed away: {part} touched at {t_s:.2f} s, the object moved {moved_mm:.0f} "
+                f"mm{turned} while closing; {_fingers(n)} hold it after the close (two needed)"
+            )
+        return (
+            f"touched, not grasped: {part} touched at {t_s:.2f} s; {_fingers(n)} on the object "
+            "after the close (two needed)"
+        )
+    if outcome == "collision":
+        if story.penetration is not None:
+            part, _, depth_m = story.penetration
+            return f"collision: {part} {depth_m * 1e3:.1f} mm inside the object on the approach"
+        return "collision: the gripper would pass through the object on the approach"
+    if outcome == "slipped":
+        lost = next((p.phase for p in story.phases if p.phase in ("lift", "hold")), "lift")
+        return f"dropped: {_fingers(n)} on the object at the end of the {lost}" + (
+            f" (it moved {story.slip_mm:.0f} mm in the hand)"
+            if math.isfinite(story.slip_mm)
+            else ""
+        )
+    if outcome == "success":
+        return f"held: {_fingers(n)} on the object after the lift" + (
+            f"; it moved {story.slip_mm:.1f} mm, turned {story.slip_deg:.1f} deg in the hand"
+            if math.isfinite(story.slip_mm)
+            else ""
+        )
+    return ""

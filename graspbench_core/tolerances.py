@@ -131,6 +131,10 @@ class Tolerances:
     camera_distance_max_mm: float = 50_000.0
     """... and farther than this, in micrometres or another wrong unit (mm)."""
 
+    pushed_away_m: float = 5e-3
+    """A ``no_contact`` trial whose object moved farther than this while the gripper closed was
+    pushed away by the part that touched it (the explanation says so; metres)."""
+
 
 tol = Tolerances()
 """The tolerances in force. Tests may compare against these, never against literals."""

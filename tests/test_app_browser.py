@@ -627,7 +627,7 @@ def test_charts_open_expanded_and_answer_without_console_errors(demo_server, bro
         page.get_by_role("button", name="Run trial").wait_for(timeout=60_000)
         try:
             page.get_by_text("Charts", exact=True).first.click()
-            page.get_by_role("button", name="Open charts panel").click()
+            page.get_by_role("button", name="Show charts").click()
             plots = page.locator(".js-plotly-plot")
             _wait(lambda plots=plots: plots.count() >= 3, 60, "three charts")
             titles = _wait(

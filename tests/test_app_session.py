@@ -4,6 +4,7 @@ scene and GUI; trials run on the real trial function (real YCB-V meshes, real gr
 from __future__ import annotations
 
 import dataclasses
+import html
 import json
 import time
 from pathlib import Path
@@ -775,6 +776,11 @@ def test_outcome_panel_explains_with_numbers_and_a_stale_outcome_is_marked(data,
         moved = np.linalg.norm(job.frames[j].T_w2o[:3, 3] - job.frames[i].T_w2o[:3, 3]) * 1e3
         last = j if phases[j] == "close" else j - 1  # the phase's own frames, as the strip
         assert f"| close | {i + 1}–{last + 1} | {moved:.1f} mm |" in story
+        # the label's reason is the story's, in its numbers
+        from app.trial_story import story_reason, trial_story
+
+        reason = story_reason(trial_story(job.frames, job.outcome.result), job.outcome.outcome)
+        assert reason and html.escape(reason) in s.trial_panel.outcome.content
         s.select(grasp=(s.selection.grasp + 1) % len(s.resolved.grasps))
         content = s.trial_panel.outcome.content
         assert f'data-stale-outcome="{job.outcome.outcome}"' in content
@@ -794,6 +800,7 @@ def test_outcome_panel_explains_with_numbers_and_a_stale_outcome_is_marked(data,
             f"penetrating: **{pen[0]}**, {pen[2] * 1e3:.1f} mm deep" in s.trial_panel.story.content
         )
         assert pen[0] in job.outcome.reason  # the reason names the same part
+        assert f"collision: {pen[0]} {pen[2] * 1e3:.1f} mm inside" in s.trial_panel.outcome.content
         np.testing.assert_allclose(s.view._nodes["penetration"].position, pen[1], atol=1e-6)
         if "before the target" in job.outcome.reason:  # the replay ends where it collided
             end = np.asarray(job.frames[-1].T_w2g)[:3, 3]
@@ -972,3 +979,30 @@ def test_charts_answer_from_every_known_row(data, pool) -> None:
     finally:
         s.close()
         s.client.server.stop()
+
+
+def test_a_pushed_away_no_contact_says_so() -> None:
+    """The label's reason agrees with the story: a finger touched and the object went 30 mm
+    while closing, no finger holds it after: "pushed away", with who, when and how far; with
+    nothing touching: "closed on air"."""
+    from app.trial_story import story_reason, trial_story
+
+    eye = np.eye(4)
+    frames = []
+    for k in range(31):
+        T = np.eye(4)
+        T[0, 3] = 0.001 * k  # 1 mm a frame while closing: 30 mm in all
+        contacts = (("finger_2", (0.0, 0.0, 0.0)),) if 7 <= k <= 12 else ()
+        frames.append(TrialFrame(k / 60, "close", eye, np.zeros(1), T, contacts))
+
+    class Result:
+        n_fingers_in_contact = 0
+        displacement_m = float("nan")
+        rotation_deg = float("nan")
+        penetration = None
+
+    reason = story_reason(trial_story(frames, Result()), "no_contact")
+    assert reason.startswith("pushed away: finger_2 touched at 0.12 s")
+    assert "moved 30 mm" in reason and "0 fingers hold it after the close" in reason
+    still = [TrialFrame(f.t_s, f.phase, eye, f.joint_q, eye, ()) for f in frames]
+    assert "closed on air" in story_reason(trial_story(still, Result()), "no_contact")

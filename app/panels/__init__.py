@@ -1,4 +1,4 @@
-"""GUI panels of the inspector: each a small class owning one viser folder (or side panel)."""
+"""GUI panels of the inspector: each a small class owning one viser folder (or a tab's content)."""
 
 from .charts import ChartsPanel
 from .evaluate import EvaluatePanel
@@ -8,7 +8,7 @@ from .overlay import OverlayPanel
 from .plots import PlotsPanel
 from .selection import SelectionPanel
 from .trial import TrialPanel
-from .view import ViewPanel
+from .view import ViewPanel, compact_legend_html
 from .whatif import WhatIfPanel
 
 __all__ = [
@@ -22,4 +22,5 @@ __all__ = [
     "TrialPanel",
     "ViewPanel",
     "WhatIfPanel",
+    "compact_legend_html",
 ]

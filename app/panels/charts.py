@@ -1,5 +1,5 @@
-"""The "Charts" folder: opens the plotly side panel on request (plotly ships ~3.5 MB of
-JavaScript to the page, so only when asked for)."""
+"""The "Charts" tab's start: shows the plotly charts on request (plotly ships ~3.5 MB of
+JavaScript to the page, so only when asked for); they are drawn in the same tab."""
 
 from __future__ import annotations
 
@@ -11,13 +11,17 @@ __all__ = ["ChartsPanel"]
 
 
 class ChartsPanel:
-    """Folder "Charts" with the button that opens the side panel (disabled once open)."""
+    """What the Charts tab holds and the button that shows them (hidden once they are shown)."""
 
     def __init__(self, gui: viser.GuiApi, *, on_open: Callable[[], object]) -> None:
-        with gui.add_folder("Charts", expand_by_default=False):
-            self.button: viser.GuiButtonHandle = gui.add_button("Open charts panel")
+        self.intro = gui.add_markdown(
+            "S_est against each of the six pose errors for every known instance of the "
+            "gripper and condition, the outcome shares per stage, S_gen per gripper and the "
+            "worst cases. Click a point to select that instance."
+        )
+        self.button: viser.GuiButtonHandle = gui.add_button("Show charts")
         self.button.on_click(lambda e: on_open() if e.client is not None else None)
 
     def opened(self) -> None:
-        """The side panel is open: the button has done its job."""
-        self.button.disabled = True
+        """The charts are shown: the button has done its job."""
+        self.button.visible = False

@@ -185,7 +185,8 @@ def worst_by_s_est(
 
 
 class PlotsPanel:
-    """A docked side panel with the charts and a worst-cases picker.
+    """The charts and a worst-cases picker, in ``container`` (the page's Charts tab; None: a
+    docked side panel of their own, as on export pages).
 
     ``on_pick((scene_id, im_id, inst))`` when the user chooses a worst case.
     """
@@ -197,6 +198,7 @@ class PlotsPanel:
         on_pick: Callable[[tuple[int, int, int]], None],
         df: pd.DataFrame | None = None,
         resolved: Resolved | None = None,
+        container: Any = None,
     ) -> None:
         self._on_pick = on_pick
         self._picks: dict[str, tuple[int, int, int]] = {}
@@ -204,14 +206,16 @@ class PlotsPanel:
         # the first figures are drawn before the plots are added: a placeholder replaced while
         # plotly still lays it out makes plotly.js throw ("_redrawFromAutoMarginCount")
         first = self._figures(df, resolved) if resolved is not None else {}
-        self.panel = gui.add_panel()
-        try:  # placement is cosmetic: charts on the left, open (the user asked for them);
-            # placed before the plots exist, so no plot is re-laid out (purged) mid-draw
-            self.panel.dock_left()
-            self.panel.set_width(460)
-        except Exception:
-            pass
-        with self.panel.add_tab("Charts"):
+        if container is None:
+            self.panel = gui.add_panel()
+            try:  # placement is cosmetic: charts on the left, open (the user asked for them);
+                # placed before the plots exist, so no plot is re-laid out (purged) mid-draw
+                self.panel.dock_left()
+                self.panel.set_width(460)
+            except Exception:
+                pass
+            container = self.panel.add_tab("Charts")
+        with container:
             self.source = gui.add_markdown("")
             self.worst = gui.add_dropdown(
                 "Worst cases", (_PICK_NONE,), hint="the known instances with the lowest S_est"

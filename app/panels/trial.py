@@ -78,19 +78,36 @@ class TrialPanel:
         on_phase_step: Callable[[int], None] = lambda d: None,
         on_loop: Callable[[bool], None] = lambda on: None,
         on_pause_on_contact: Callable[[bool], None] = lambda on: None,
+        replay: bool = True,
     ) -> None:
+        """``replay=False``: the replay controls are added later, where :meth:`build_replay`
+        is called (the Run trial button and the outcome first, the selection between)."""
+        self._on_seek, self._on_play, self._on_speed = on_seek, on_play, on_speed
+        self._on_phase_step, self._on_loop = on_phase_step, on_loop
+        self._on_pause_on_contact = on_pause_on_contact
         with gui.add_folder("Trial"):
             self.run_button = gui.add_button("Run trial", hint="simulate the selected grasp")
+            self.outcome = gui.add_html(outcome_html(None))
+            self.phase = gui.add_html('<div data-phase="">Phase: –</div>')
+            self.progress = gui.add_progress_bar(0.0, animated=False)
+            self.story = gui.add_markdown("")
             self.full_lift = gui.add_checkbox(
                 "Whole lift",
                 initial_value=True,
                 hint="run the whole lift and hold; off: end at rest a millimetre or two into the "
                 "lift, as the batch runner's fast protocol does (same outcome as the store)",
             )
-            self.phase = gui.add_html('<div data-phase="">Phase: –</div>')
-            self.progress = gui.add_progress_bar(0.0, animated=False)
-            self.outcome = gui.add_html(outcome_html(None))
-            self.story = gui.add_markdown("")
+            self.timing = gui.add_markdown("")
+        self._marks_key: tuple[tuple[int, str], ...] = ()
+        self._playing = False
+        self.run_button.on_click(lambda e: on_run() if e.client is not None else None)
+        if replay:
+            self.build_replay(gui)
+
+    def build_replay(self, gui: viser.GuiApi) -> None:
+        """Folder "Replay": the timeline, its phase marks, play / pause, phase steps, speed,
+        loop and pause-on-contact."""
+        with gui.add_folder("Replay"):
             self.timeline = gui.add_slider(
                 "Timeline", min=0, max=1, step=1, initial_value=0, disabled=True
             )
@@ -104,10 +121,9 @@ class TrialPanel:
                 initial_value=False,
                 hint="stop the replay at the first frame where the gripper touches the object",
             )
-            self.timing = gui.add_markdown("")
-        self._marks_key: tuple[tuple[int, str], ...] = ()
-        self._playing = False
-        self.run_button.on_click(lambda e: on_run() if e.client is not None else None)
+        on_seek, on_play, on_speed = self._on_seek, self._on_play, self._on_speed
+        on_phase_step, on_loop = self._on_phase_step, self._on_loop
+        on_pause_on_contact = self._on_pause_on_contact
         self.timeline.on_update(
             lambda e: on_seek(int(e.target.value)) if e.client is not None else None
         )

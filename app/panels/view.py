@@ -20,7 +20,7 @@ from ..scene import (
     UNTESTED_COLOR,
 )
 
-__all__ = ["PART_LABELS", "ViewPanel", "legend_html"]
+__all__ = ["PART_LABELS", "ViewPanel", "compact_legend_html", "legend_html"]
 
 PART_LABELS: dict[str, str] = {
     "gt": "GT object",
@@ -63,6 +63,37 @@ def legend_html() -> str:
         '<div data-legend="1" style="font-size:0.85em;line-height:1.5">'
         + "<br>".join(items)
         + "<br>black line: GT origin → estimate origin, with the error</div>"
+    )
+
+
+def _hex_rgb(color: str) -> tuple[int, int, int]:
+    c = color.lstrip("#")
+    return (int(c[0:2], 16), int(c[2:4], 16), int(c[4:6], 16))
+
+
+def compact_legend_html() -> str:
+    """The colours of the 3D view in three short lines, always on screen (``data-legend``;
+    the View folder holds the long one)."""
+    objects = " ".join(
+        [
+            _swatch(COLOR_GT, "GT (true pose)"),
+            _swatch(COLOR_EST, "estimate (red outline)"),
+            _swatch(COLOR_EST_GRIPPER, "gripper at the estimate"),
+            _swatch(COLOR_GT, "ghost at GT", opacity=0.25),
+        ]
+    )
+    outcomes = " ".join(_swatch(_hex_rgb(OUTCOME_COLORS[o]), o) for o in OUTCOMES if o != "missed")
+    marks = " ".join(
+        [
+            _swatch(SELECTED_COLOR, "selected"),
+            _swatch(UNTESTED_COLOR, "untested"),
+            _swatch(CONTACT_COLOR, "contact"),
+            _swatch(PENETRATION_COLOR, "penetration"),
+        ]
+    )
+    return (
+        '<div data-legend="compact" style="font-size:0.78em;line-height:1.45">'
+        f"{objects}<br>candidates: {outcomes}<br>{marks}</div>"
     )
 
 
