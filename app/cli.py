@@ -140,6 +140,15 @@ def _serve(data_kwargs: dict, args: argparse.Namespace, *, title: str) -> int:
         allow_origins=args.allow_origin,
     )
     server.prewarm()
+    background = None
+    if data_kwargs.get("demo_results") and data.experiment is not None:
+        from .demo_results import DemoResults
+
+        background = DemoResults(data.experiment, workers=2, on_rows=data.rows_changed)
+        data.add_row_source(background.rows)
+        data.background_note = background.describe
+        background.start()
+        print(f"demo results: {background.store_path} (gt->gt, computed once in the background)")
     print(f"graspbench {title}: {data.summary().replace('**', '')}")
     print(data.settings_summary().replace("**", "").replace("`", ""))
     print(f"inspector ready in {time.perf_counter() - t0:.1f} s at {server.url}", flush=True)
@@ -222,4 +231,4 @@ def _run_demo(args: argparse.Namespace) -> int:
     print(f"demo dataset {verb} in {time.perf_counter() - t0:.1f} s: {demo.root}")
     cfg = demo_experiment(demo.root)
     print(f"demo experiment: {cfg.path}")
-    return _serve({"experiment": cfg, "store": None}, args, title="demo")
+    return _serve({"experiment": cfg, "store": None, "demo_results": True}, args, title="demo")

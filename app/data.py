@@ -208,6 +208,12 @@ class InspectorData:
         self._results_lock = threading.Lock()
         self._cache_store: Any = None
         self._cache_rows: Any = None
+        self._row_sources: list[Callable[[], Any]] = []
+        self._known: Any = None
+        """The combined known rows (cache and row sources), rebuilt after a change."""
+        self._rows_listeners: list[Callable[[], None]] = []
+        self.background_note: Callable[[], str] | None = None
+        """Says how far the background run behind a row source is (the demo's results)."""
         self.rows_version = 0
         """Bumped whenever :meth:`record_rows` adds rows (sessions refresh their outcomes)."""
         self.worst = WorstCases(self)
@@ -427,7 +433,8 @@ class InspectorData:
 
     def known_rows(self) -> Any:
         """The results rows the pages show: the store's with ``--store``, else the shared
-        results cache's (every tab's and every earlier server's evaluations); None if none."""
+        results cache's (every tab's and every earlier server's evaluations) and those of the
+        background sources (:meth:`add_row_source`: the demo's results); None if none."""
         if self.store_path is not None:
             return self.store_rows
         with self._results_lock:
@@ -438,7 +445,42 @@ class InspectorData:
                     self.add_problem(f"results cache {self.results_cache_path()}: {exc}")
                     return None
                 self._cache_rows = rows if len(rows) else None
-            return self._cache_rows
+            if self._known is None:
+                self._known = _combined([self._cache_rows, *(f() for f in self._row_sources)])
+            return self._known
+
+    def add_row_source(self, rows: Callable[[], Any]) -> None:
+        """Also show the rows ``rows()`` returns (a results store written by a background run
+        of the same experiment: the same candidates and settings); call :meth:`rows_changed`
+        when they change."""
+        with self._results_lock:
+            self._row_sources.append(rows)
+            self._known = None
+
+    def rows_changed(self) -> None:
+        """A row source has new rows: every page is told (:meth:`on_rows_changed`)."""
+        with self._results_lock:
+            self._known = None
+            self.rows_version += 1
+            listeners = list(self._rows_listeners)
+        for cb in listeners:
+            try:
+                cb()
+            except Exception:  # a page that went away must not stop the others
+                log.debug("rows listener failed", exc_info=True)
+
+    def on_rows_changed(self, cb: Callable[[], None], *, remove: bool = False) -> None:
+        """Call ``cb()`` whenever a row source has new rows (``remove``: no longer)."""
+        with self._results_lock:
+            if remove:
+                if cb in self._rows_listeners:
+                    self._rows_listeners.remove(cb)
+            else:
+                self._rows_listeners.append(cb)
+
+    def rows_note(self) -> str:
+        """What the row sources say of themselves (how far a background run is), or ''."""
+        return self.background_note() if self.background_note is not None else ""
 
     def record_rows(self, rows: Any) -> None:
         """Keep an evaluation's rows in the shared results cache (not with ``--store``: the
@@ -452,6 +494,7 @@ class InspectorData:
                 kind = "skip" if str(task_id).startswith("library/") else "replace"
                 store.write_task(str(task_id), part, if_exists=kind)
             self._cache_rows = None
+            self._known = None
             self.rows_version += 1
 
     # ---- queries --------------------------------------------------------------------------
@@ -673,6 +716,27 @@ class InspectorData:
             + (", store loaded" if self.store_rows is not None else "")
             + (f", experiment {self.experiment.path.name}" if self.experiment is not None else "")
         )
+
+
+_ROW_KEY = ["task_id", "stage", "grasp_id"]
+
+
+def _combined(frames: Sequence[Any]) -> Any:
+    """The rows of ``frames`` (None ones left out) as one frame, one row per (task, stage,
+    grasp): the same experiment's rows from two stores are the same rows; None if none."""
+    import pandas as pd
+
+    parts = [f for f in frames if f is not None and len(f)]
+    if not parts:
+        return None
+    if len(parts) == 1:
+        return parts[0]
+    cols = list(dict.fromkeys(c for p in parts for c in p.columns))
+    df = pd.concat(
+        [p.astype({c: str for c in p.select_dtypes("category").columns}) for p in parts],
+        ignore_index=True,
+    )
+    return df.drop_duplicates(_ROW_KEY, keep="first").reset_index(drop=True)[cols]
 
 
 def _page_condition(condition: str) -> str:

@@ -138,6 +138,8 @@ class ClientSession:
         self.charts_tab = self.tabs.add_tab("Charts")
         self.details_tab = self.tabs.add_tab("Details")
         with self.grasp_tab:
+            self.headline = gui.add_markdown("")
+            """What the page opened on and why (the first view), at the top."""
             self.legend = gui.add_html(compact_legend_html())
             self.trial_panel = TrialPanel(
                 gui,
@@ -212,6 +214,7 @@ class ClientSession:
                 self.selection = start
         self.resolved: Resolved = Resolved(selection=self.selection)
         self.info.show_data_problems(data.problems)
+        data.on_rows_changed(self._on_rows_changed)
         self._show_first_view_note()
         self.refresh(first=True)
         if self._scout is not None and self.first_view is None:
@@ -293,6 +296,7 @@ class ClientSession:
                 "you choose something first)…_"
             )
         self.info.show_first_view(text)
+        self.headline.content = text
 
     # ---- refresh --------------------------------------------------------------------------
     def refresh(self, *, first: bool = False) -> None:
@@ -835,6 +839,12 @@ class ClientSession:
         moved = np.linalg.norm(np.asarray(position, float) - framed[0]) > CAMERA_MOVED_M
         turned = np.linalg.norm(np.asarray(look_at, float) - framed[1]) > CAMERA_MOVED_M
         if moved or turned:
+            log.info(
+                "camera moved by the user (%.1f mm, look-at %.1f mm from the framing): "
+                "selection changes keep it",
+                1e3 * float(np.linalg.norm(np.asarray(position, float) - framed[0])),
+                1e3 * float(np.linalg.norm(np.asarray(look_at, float) - framed[1])),
+            )
             self._follow = False
             self.view_panel.follow.value = False
 
@@ -967,6 +977,19 @@ class ClientSession:
         known = self.data.known_rows()  # the store's, or every tab's evaluations
         return known if known is not None else self.live.frame()
 
+    def _on_rows_changed(self) -> None:
+        """A background run stored rows: the selection's outcomes, panels and charts follow
+        (an evaluation of this selection that is no longer needed stops)."""
+        if self._closed:
+            return
+        with self._lock:
+            r = self.resolved
+            self.outcomes.pop(self._outcome_key(r), None)  # rebuilt from the known rows
+            self._update_panels(r)
+            self._update_candidates(r)
+            self._update_plots()
+            self._auto_evaluate(r)
+
     def _update_plots(self) -> None:
         if self.plots is None:
             return
@@ -976,6 +999,7 @@ class ClientSession:
                 self.resolved,
                 from_store=self.data.store_path is not None,
                 worst=self._worst(),
+                note=self.data.rows_note(),
             )
         except Exception:
             log.exception("side panel update failed")
@@ -1062,6 +1086,7 @@ class ClientSession:
         """The client left: stop its replay, cancel its trial, stop following evaluations (one
         nobody else follows stops between trials)."""
         self._closed = True
+        self.data.on_rows_changed(self._on_rows_changed, remove=True)
         if self._following is not None:
             self._following.unfollow(self._eval_token)
         if self._scout is not None:

@@ -545,7 +545,7 @@ def s_est_scatter_figure(
         mask = (ids == np.asarray(highlight)).all(axis=1)
         fig.add_trace(_selected_ring(x[mask], y[mask], hoverinfo="skip"))
     fig.update_layout(
-        title=f"{title}: Spearman ρ = {rho:.2f} (n={n_finite})",
+        title=f"{title}: Spearman {_rho_title('', rho, n_finite).lstrip(': ')}",
         xaxis_title=label,
         yaxis_title="S_est",
         yaxis_range=[-0.05, 1.05],
@@ -564,6 +564,16 @@ def _spearman_rho(x: np.ndarray, y: np.ndarray) -> tuple[float, int]:
     if n >= 3 and np.ptp(x[keep]) > 0 and np.ptp(y[keep]) > 0:
         return float(stats.spearmanr(x[keep], y[keep]).statistic), n
     return float("nan"), n
+
+
+def _rho_title(label: str, rho: float, n: int) -> str:
+    """A panel's title: ``te: ρ = 0.42 (n=36)``, or why there is no rho (fewer than three
+    points, or a constant side) instead of ``ρ = nan``."""
+    if n < 3:
+        return f"{label}: {n} point{'' if n == 1 else 's'}, ρ needs 3"
+    if not np.isfinite(rho):
+        return f"{label}: ρ undefined (n={n}, one side constant)"
+    return f"{label}: ρ = {rho:.2f} (n={n})"
 
 
 def _selected_ring(x: np.ndarray, y: np.ndarray, **kwargs: object) -> go.Scatter:
@@ -604,8 +614,7 @@ def s_est_error_grid_figure(
         rows=3,
         cols=2,
         subplot_titles=[
-            f"{POSE_ERROR_LABELS[m]}: ρ = {r:.2f} (n={n})"
-            for m, (r, n) in zip(metrics_, rhos, strict=True)
+            _rho_title(POSE_ERROR_LABELS[m], r, n) for m, (r, n) in zip(metrics_, rhos, strict=True)
         ],
         shared_yaxes=True,
         vertical_spacing=0.12,

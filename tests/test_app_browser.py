@@ -147,6 +147,17 @@ def _direct(data, sel):
     )
 
 
+def _tab(page, name: str) -> None:
+    """Show the panel's tab ``name`` (Grasp, Charts, Details)."""
+    page.get_by_role("tab", name=name).click()
+
+
+def _folder(page, name: str) -> None:
+    """Open the folder ``name`` of the Details tab."""
+    _tab(page, "Details")
+    page.get_by_text(name, exact=True).first.click()
+
+
 def _open(ctx, url: str, *, small: bool = False):
     page = ctx.new_page()
     if small:  # two software-rendered pages at once: keep the fill rate down
@@ -183,7 +194,13 @@ def _input_for(page, label: str):
 
 
 def _choose(page, label: str, option: str) -> None:
-    page.get_by_role("combobox", name=label).click()
+    box = page.get_by_role("combobox", name=label)
+    if not box.is_visible():  # on another tab of the panel
+        for tab in ("Grasp", "Details", "Charts"):
+            _tab(page, tab)
+            if box.is_visible():
+                break
+    box.click()
     page.get_by_role("option", name=option, exact=True).click()
 
 
@@ -308,7 +325,7 @@ def test_run_trial_streams_phases_and_matches_direct_call(demo_server, demo_data
 
     # export the replay: the browser downloads a zip; its player also runs from a plain HTTP
     # server (the page-without-server case: test_export_downloads_a_zip_that_plays_from_disk)
-    page.get_by_text("Export", exact=True).first.click()
+    _folder(page, "Export")
     with page.expect_download(timeout=60_000) as dl:
         page.get_by_role("button", name="Export replay").click()
     assert dl.value.suggested_filename.endswith(".zip")
@@ -345,7 +362,7 @@ def test_run_trial_streams_phases_and_matches_direct_call(demo_server, demo_data
 def test_screenshot_shows_green_gt_and_red_estimate(demo_server, demo_data, browser, tmp_path):
     page = _open(browser, demo_server)
     _go_default(page, demo_data)
-    page.get_by_text("What-if pose error").first.click()
+    _folder(page, "What-if pose error")
     _set_number(page, "tx (mm)", 45)
     page.get_by_text("45.0 mm").first.wait_for(timeout=30_000)  # te in the pose errors
     for alert in page.get_by_role("alert").all():  # the software-rendering toast
@@ -428,7 +445,7 @@ def test_scene_graph_holds_every_instance_once_after_switches(demo_server, demo_
         page.close()
 
 
-RHO = re.compile(r"ρ = (-?\d\.\d\d|nan) \(n=\d+\)")
+RHO = re.compile(r"ρ (= -?\d\.\d\d \(n=\d+\)|needs 3|undefined)")
 VIEWPORTS = ((1400, 900), (1024, 700))
 """The two window sizes every screenshot of the issue 14 tests is taken at."""
 
@@ -448,7 +465,7 @@ def _wait(predicate, timeout_s: float = 30.0, what: str = "condition"):
     while not value and time.perf_counter() < end:
         time.sleep(0.1)
         value = predicate()
-    assert value, f"timed out waiting for {what}"
+    assert value, f"timed out waiting for {what}; server log tail:\n" + "".join(SERVER_LOG[-15:])
     return value
 
 
@@ -486,8 +503,8 @@ def test_view_toggles_legend_error_line_wireframe_and_camera(
     demo_server, demo_data, browser, tmp_path
 ):
     """Item 3: the GT / EST labels and the labelled error line are in the scene; the GT toggle
-    hides the GT object, "GT drawn as" wireframe draws it so; a selection change keeps the
-    camera, "Frame the grasp" moves it."""
+    hides the GT object, "GT drawn as" wireframe draws it so; a selection change frames the
+    camera until the user moves it, then keeps it; "Frame the grasp" moves it."""
     page = _open(browser, demo_server)
     try:
         _go_default(page, demo_data)
@@ -501,7 +518,7 @@ def test_view_toggles_legend_error_line_wireframe_and_camera(
             )
         # (viser draws labels on its 2D canvas, not as DOM text: the screenshots show them)
         assert page.locator("[data-legend]").count() == 1
-        page.get_by_text("View", exact=True).first.click()
+        _folder(page, "View")
         page.get_by_role("checkbox", name="GT object").click()
         _wait(lambda: _node(page, "/object_gt", "o.visible") is False, what="GT hidden")
         page.get_by_role("checkbox", name="GT object").click()
@@ -511,10 +528,33 @@ def test_view_toggles_legend_error_line_wireframe_and_camera(
         wire += " w = true; }); return w; })()"
         _wait(lambda: _node(page, "/object_gt", wire) is True, what="wireframe")
         cam = "() => window.__viserMutable.camera.position.toArray()"
+        _tab(page, "Grasp")
         before = page.evaluate(cam)
-        page.get_by_role("button", name="next ▶").first.click()  # the next grasp
-        time.sleep(1.5)
+        # another grasp (far from grasp 0: the next ones share its contacts, turned about the
+        # closing axis, and so its framing): the view frames it
+        _set_number(page, "Grasp", 60)
+        _wait(lambda: not np.allclose(page.evaluate(cam), before, atol=1e-3), what="re-framed")
+        follow = page.get_by_role("checkbox", name="Re-frame on selection change")
+
+        def orbit_until_the_page_lets_go() -> bool:
+            box = page.locator("canvas").first.bounding_box()
+            x, y = box["x"] + box["width"] / 3, box["y"] + box["height"] / 2
+            page.mouse.move(x, y)
+            page.mouse.down()
+            page.mouse.move(x + 120, y + 30, steps=6)  # the user orbits the camera
+            page.mouse.up()
+            _tab(page, "Details")
+            off = not follow.is_checked()
+            _tab(page, "Grasp")
+            return off
+
+        _wait(orbit_until_the_page_lets_go, what="re-framing off after the user moved")
+        before = page.evaluate(cam)
+        _set_number(page, "Grasp", 0)
+        page.get_by_text(re.compile(r"grasp \*?\*?0\*?\*? of")).first.wait_for(timeout=30_000)
+        time.sleep(1.0)  # (the absence of a camera move: nothing to wait for)
         assert np.allclose(page.evaluate(cam), before, atol=1e-6)  # the camera stayed
+        _tab(page, "Details")
         page.get_by_role("button", name="Frame the grasp").click()
         _wait(lambda: not np.allclose(page.evaluate(cam), before, atol=1e-3), what="framing")
         _both_sizes(page, tmp_path, "view")
@@ -595,7 +635,7 @@ def test_overlay_turns_gt_translucent_with_a_colour_bar_in_the_view(
     page = _open(browser, demo_server)
     try:
         _go_default(page, demo_data)
-        page.get_by_text("Reconstruction overlay", exact=True).first.click()
+        _folder(page, "Reconstruction overlay")
         method = sorted(demo_data.recon_dirs)[0]
         _choose(page, "Overlay", method)
         _wait(lambda: _node(page, "/recon_overlay"), 60, "the overlay")
@@ -626,7 +666,7 @@ def test_charts_open_expanded_and_answer_without_console_errors(demo_server, bro
         page.goto(demo_server)
         page.get_by_role("button", name="Run trial").wait_for(timeout=60_000)
         try:
-            page.get_by_text("Charts", exact=True).first.click()
+            _tab(page, "Charts")
             page.get_by_role("button", name="Show charts").click()
             plots = page.locator(".js-plotly-plot")
             _wait(lambda plots=plots: plots.count() >= 3, 60, "three charts")
@@ -645,6 +685,7 @@ def test_charts_open_expanded_and_answer_without_console_errors(demo_server, bro
             for k in range(3):
                 _choose(page, "Gripper", ("franka", "robotiq_3f", "robotiq_2f_85")[k])
                 time.sleep(0.3)
+            _tab(page, "Charts")
             time.sleep(3)
             _shoot(page, tmp_path / f"charts-{w}x{h}.png")
             assert not errors, errors
@@ -662,7 +703,7 @@ def test_export_downloads_a_zip_that_plays_from_disk(demo_server, demo_data, bro
         _go_default(page, demo_data)
         page.get_by_role("button", name="Run trial").click()
         _wait_outcome(page, 60)
-        page.get_by_text("Export", exact=True).first.click()
+        _folder(page, "Export")
         with page.expect_download(timeout=60_000) as dl:
             page.get_by_role("button", name="Export replay").click()
         archive = tmp_path / dl.value.suggested_filename

@@ -959,7 +959,10 @@ def test_charts_answer_from_every_known_row(data, pool) -> None:
         assert len(table) >= 2
         fig = plots.s_est.figure
         titles = [a.text for a in fig.layout.annotations]
-        assert len(titles) == 6 and all("ρ = " in t for t in titles)
+        assert len(titles) == 6
+        # a rho, or why there is none: never "rho = nan"
+        want = "ρ = " if len(table) >= 3 else "ρ needs 3"
+        assert all(want in t or "ρ undefined" in t for t in titles), titles
         n_points = sum(len(t.x) for t in fig.data if t.name != "selected instance")
         assert n_points == 6 * len(table)  # every known instance, in each of the six panels
         inst = s.resolved.instance
@@ -973,6 +976,12 @@ def test_charts_answer_from_every_known_row(data, pool) -> None:
         values = [float(label.split()[1]) for label, _ in worst]
         assert values == sorted(values) and worst[0][0].startswith("S_est ")
         assert plots.worst.options[1:] == tuple(label for label, _ in worst)
+        # rows arriving re-rank nothing under the cursor; another gripper (or a pick) does
+        shown = plots.worst.options
+        plots.set_worst(list(reversed(worst)), key=plots._worst_key)
+        assert plots.worst.options == shown
+        plots.set_worst(list(reversed(worst)), key=("franka", "x", "gt->gt", True))
+        assert plots.worst.options[1:] == tuple(label for label, _ in reversed(worst))
         bars = plots.outcomes.figure.layout
         assert bars.xaxis.title.text and bars.yaxis.title.text == "share of trials"
         assert plots.s_gen.figure.layout.yaxis.title.text.startswith("S_gen")
@@ -1006,3 +1015,56 @@ def test_a_pushed_away_no_contact_says_so() -> None:
     assert "moved 30 mm" in reason and "0 fingers hold it after the close" in reason
     still = [TrialFrame(f.t_s, f.phase, eye, f.joint_q, eye, ()) for f in frames]
     assert "closed on air" in story_reason(trial_story(still, Result()), "no_contact")
+
+
+def test_demo_results_are_the_experiments_gt_rows_and_fill_the_known_rows(
+    tmp_path, monkeypatch, ycbv_dir, grippers_dir
+):
+    """The background run of an experiment reduced to gt->gt (real YCB-V, a real
+    reconstruction configured beside): its rows are the full run's gt->gt and GT-library rows,
+    row for row but wall times; the inspector shows them beside its cache and is told."""
+    from app.demo_results import DemoResults
+    from graspbench_core.config import load_config
+    from graspbench_core.runner import run_experiment
+    from graspbench_core.store import ResultsStore
+
+    from .conftest import experiment_toml
+
+    monkeypatch.setenv("GRASPBENCH_CACHE", str(tmp_path / "cache"))
+    recon = ycbv_dir / "recon" / "berkeley_poisson"
+    path = experiment_toml(
+        tmp_path / "exp.toml",
+        store=tmp_path / "full",
+        objects=(6,),
+        n_candidates=8,
+        conditions=("gt->gt", "recon->recon"),
+        extra=f'[[estimators]]\nname = "on_poisson"\nmesh = "berkeley_poisson"\n'
+        f'results = "{GDRNPP}"\n',
+    )
+    path.write_text(
+        path.read_text().replace(
+            "[mesh_sources]\n", f'[mesh_sources]\nberkeley_poisson = "{recon}"\n'
+        )
+    )
+    cfg = load_config(path)
+    run_experiment(cfg, executor="serial")
+    full = ResultsStore.open(cfg.store, read_only=True).read(categorical=False)
+    d = InspectorData.from_config(cfg)
+    told = []
+    bg = DemoResults(cfg, workers=1, on_rows=lambda: (told.append(1), d.rows_changed()))
+    d.add_row_source(bg.rows)
+    d.background_note = bg.describe
+    assert "starting" in d.rows_note()
+    bg.start().join(600)
+    assert bg.done.is_set() and not bg.error, bg.error
+    assert told and "complete" in d.rows_note()
+    mine = bg.rows()
+    assert set(mine["condition"].astype(str)) <= {"gt->gt", ""}
+    assert set(mine["mesh_source"].astype(str)) == {"gt"}
+    want = full[(full["mesh_source"] == "gt") & full["condition"].isin(["gt->gt", ""])]
+    keys = ["task_id", "stage", "grasp_id"]
+    a = want.drop(columns=["wall_time_s"]).sort_values(keys).reset_index(drop=True)
+    b = mine.drop(columns=["wall_time_s"]).sort_values(keys).reset_index(drop=True)
+    assert len(a) and a.astype(str).equals(b.astype(str)), a.compare(b)
+    known = d.known_rows()
+    assert len(known) == len(mine)  # nothing evaluated in the cache yet: the run's rows

@@ -202,6 +202,8 @@ class PlotsPanel:
     ) -> None:
         self._on_pick = on_pick
         self._picks: dict[str, tuple[int, int, int]] = {}
+        self._worst_key: object = None
+        self._rerank = False
         self._sig: dict[str, object] = {}
         # the first figures are drawn before the plots are added: a placeholder replaced while
         # plotly still lays it out makes plotly.js throw ("_redrawFromAutoMarginCount")
@@ -241,12 +243,23 @@ class PlotsPanel:
             return
         key = self._picks.get(event.target.value)
         if key is not None:
+            self._rerank = True  # the next update ranks the list anew
             self._on_pick(key)
 
-    def set_worst(self, items: Sequence[tuple[str, tuple[int, int, int]]] | None) -> None:
+    def set_worst(
+        self, items: Sequence[tuple[str, tuple[int, int, int]]] | None, key: object = None
+    ) -> None:
+        """The worst-cases list for the selection ``key`` (gripper, estimator, condition). Once
+        it holds cases, it keeps its order while rows arrive (a list re-sorting under the
+        cursor makes a click land on another case): it is ranked anew when ``key`` changes or
+        after a pick."""
         if items is None:
-            self.worst.options = ("(computing…)",)
+            if not self._picks:
+                self.worst.options = ("(computing…)",)
             return
+        if self._picks and key == self._worst_key and not self._rerank:
+            return
+        self._worst_key, self._rerank = key, False
         self._picks = dict(items)
         self.worst.options = (_PICK_NONE, *self._picks) if items else (_PICK_NONE,)
 
@@ -257,17 +270,19 @@ class PlotsPanel:
         *,
         from_store: bool,
         worst: Sequence[tuple[str, tuple[int, int, int]]] | None,
+        note: str = "",
     ) -> None:
         """Draw ``df`` (every known row: the store's, or the shared cache's) for ``r``; the
         worst cases by S_est from ``df`` (``worst``, by te, while no S_est is known)."""
         s = r.selection
         ranked = worst_by_s_est(df, gripper=s.gripper, estimator=s.estimator)
-        self.set_worst(ranked or worst)
+        self.set_worst(ranked or worst, key=(s.gripper, s.estimator, s.condition, bool(ranked)))
         n = 0 if df is None else len(df)
         where = "the store" if from_store else "every evaluation on this server (shared cache)"
         self.source.content = (
             f"_{n} trials from {where}; worst cases ranked by "
             f"{'S_est' if ranked else 'te (no S_est known yet)'}_"
+            + (f"  \n**{note}**" if note else "")
         )
         self._last = (df, r)
         self._redraw()
