@@ -29,7 +29,7 @@ from graspbench_core.stages import evaluation_stage, library_stage
 from graspbench_core.store import library_task_id
 from graspbench_core.vocabulary import condition_of
 
-from .data import WHAT_IF, InspectorData
+from .data import InspectorData
 from .jobs import TrialRequest
 from .state import GraspOutcomes, Resolved
 from .trial_pool import TrialPool
@@ -174,7 +174,7 @@ def evaluate_candidates(
     Returns the rows (the runner's rows, but for timings) and the per-grasp outcomes."""
     if r.instance is None or r.grasps is None or r.poses is None:
         raise ValueError("nothing to evaluate: " + "; ".join(r.problems))
-    if r.selection.estimator == WHAT_IF:
+    if r.selection.is_what_if:
         raise ValueError("nothing to evaluate: a what-if pose is not an estimator's result")
     spec = data.gripper(r.selection.gripper)
     meshes = {

@@ -76,6 +76,10 @@ class SessionOptions:
     """Open on the first view worth looking at (:mod:`app.first_view`)."""
 
 
+def _triple(v: tuple[float, float, float]) -> str:
+    return "(" + ", ".join(f"{x:.1f}" for x in v) + ")"
+
+
 @dataclass
 class _TrialRecord:
     job: TrialJob
@@ -111,6 +115,8 @@ class ClientSession:
         self.live = LiveRows()
         self.trial: _TrialRecord | None = None
         self.trial_history: list[tuple[Resolved, str]] = []
+        self.last_sweep: Any = None
+        """The last tolerance sweep's :class:`~graspbench_core.tolerance.ToleranceSweep`."""
         self.evaluations = background_evaluations(data, pool)
         self._eval_token = self.evaluations.token()
         self._following: Evaluation | None = None
@@ -141,6 +147,7 @@ class ClientSession:
             self.headline = gui.add_markdown("")
             """What the page opened on and why (the first view), at the top."""
             self.legend = gui.add_html(compact_legend_html())
+            self.what_if_banner = gui.add_markdown("")
             self.trial_panel = TrialPanel(
                 gui,
                 on_run=self.run_trial,
@@ -162,7 +169,13 @@ class ClientSession:
             self.trial_panel.build_replay(gui)
         with self.details_tab:
             self.info = InfoPanel(gui, summary=data.summary() + "\n\n" + data.settings_summary())
-            self.whatif = WhatIfPanel(gui, on_change=self._on_what_if)
+            self.whatif = WhatIfPanel(
+                gui,
+                on_change=self._on_what_if,
+                on_mode=self.set_what_if,
+                on_reset=self.reset_what_if,
+                on_sweep=self.tolerance_sweep,
+            )
             self.view_panel = ViewPanel(
                 gui,
                 on_toggle=self.set_visible,
@@ -236,11 +249,58 @@ class ClientSession:
     def _on_what_if(
         self, t_mm: tuple[float, float, float], r_deg: tuple[float, float, float]
     ) -> None:
-        changes: dict[str, object] = {"what_if_t_mm": t_mm, "what_if_r_deg": r_deg}
-        if self.selection.estimator != WHAT_IF:
-            changes["estimator"] = WHAT_IF
-            changes["condition"] = "gt->gt"
-        self.select(**changes)
+        # a slider moved: what-if mode (the Estimator dropdown keeps its estimator)
+        self.select(what_if=True, what_if_t_mm=t_mm, what_if_r_deg=r_deg)
+
+    def set_what_if(self, on: bool) -> None:
+        """Turn what-if mode on (the sliders' error) or off (back to the estimate)."""
+        self.select(what_if=bool(on))
+
+    def tolerance_sweep(self, along: str, *, wait: bool = False) -> threading.Thread | None:
+        """Run the selected grasp along ``along`` (the estimate's error scaled 0-2x, or an axis)
+        on the pool in the background and plot outcome against error (the What-if folder);
+        says why when the selection cannot be swept."""
+        from .sweeps import SWEEP_STEPS, SweepRefusedError, run_sweep, sweep_figure
+
+        r = self.resolved
+        panel = self.whatif
+
+        def body() -> None:
+            try:
+                sweep = run_sweep(
+                    self.data,
+                    self.pool,
+                    r,
+                    along,
+                    progress=lambda k, n: panel.show_sweep(f"_sweep: {k}/{n} trials…_"),
+                )
+            except SweepRefusedError as exc:
+                panel.show_sweep(f"cannot sweep: {exc}")
+                return
+            except Exception as exc:  # shown, never raised into the GUI thread
+                log.exception("tolerance sweep failed")
+                panel.show_sweep(f"sweep failed: {exc}")
+                return
+            if self._closed:
+                return
+            self.last_sweep = sweep
+            panel.show_sweep(
+                f"grasp **{r.selection.grasp}** ({r.selection.gripper}): {sweep.summary()}",
+                sweep_figure(sweep),
+            )
+
+        panel.show_sweep(f"_sweep: 0/{SWEEP_STEPS} trials…_")
+        thread = threading.Thread(target=body, name="tolerance-sweep", daemon=True)
+        thread.start()
+        if wait:
+            thread.join()
+        return thread
+
+    def reset_what_if(self) -> None:
+        """Back to the estimate: what-if mode off, the sliders at the estimate's error."""
+        r = self.resolved
+        t, rot = r.estimate_error or ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        self.select(what_if=False, what_if_t_mm=t, what_if_r_deg=rot)
 
     def _on_pick(self, key: tuple[int, int, int]) -> None:
         """Select ``(scene_id, im_id, inst)`` (from the worst-cases list)."""
@@ -342,8 +402,8 @@ class ClientSession:
         s = rec.resolved.selection
         where = "the estimate" if s.execute_at == "est" else "the GT pose"
         what = f"grasp {s.grasp} at {where}, {s.gripper}, {s.estimator}"
-        if s.estimator == WHAT_IF:
-            what += f" {s.what_if_t_mm} mm / {s.what_if_r_deg} deg"
+        if s.is_what_if:
+            what += f" what-if {s.what_if_t_mm} mm / {s.what_if_r_deg} deg"
         outcome = rec.job.outcome.outcome if rec.job.outcome is not None else None
         self.player.pause()
         self.trial_panel.set_playing(False)
@@ -378,8 +438,8 @@ class ClientSession:
     def _outcome_key(r: Resolved) -> tuple[object, ...]:
         s = r.selection
         est = (
-            (s.estimator, s.what_if_t_mm, s.what_if_r_deg)
-            if s.estimator == WHAT_IF
+            (s.estimator, "what-if", s.what_if_t_mm, s.what_if_r_deg)
+            if s.is_what_if
             else (s.estimator,)
         )
         return (s.image, s.inst, s.gripper, s.condition, *est)
@@ -388,7 +448,7 @@ class ClientSession:
         """The known rows (store or shared cache) of ``r``'s instance, gripper, estimator and
         condition (gt and est stages), None when there are none."""
         df = self.data.known_rows()
-        if df is None or r.instance is None or r.selection.estimator == WHAT_IF:
+        if df is None or r.instance is None or r.selection.is_what_if:
             return None
         inst, s = r.instance, r.selection
         try:
@@ -457,10 +517,22 @@ class ClientSession:
                 f"{w * 1e3:.1f} mm · gt: {gt_o} · est: {est_o}"
             )
         sp.show_grasps(ids, s.grasp, n, text)
-        if s.estimator == WHAT_IF:
+        if s.is_what_if:
             self.whatif.set(s.what_if_t_mm, s.what_if_r_deg)
+        elif r.estimate_error is not None:  # the sliders start at the estimate's own error
+            self.whatif.set(*r.estimate_error)
+        self.whatif.show_mode(s.what_if, has_estimate=r.estimate_error is not None)
+        self.what_if_banner.content = (
+            f"**What-if mode**: the red estimate is the GT pose plus the sliders' error "
+            f"(t = {_triple(s.what_if_t_mm)} mm, r = {_triple(s.what_if_r_deg)} deg), not "
+            f"{s.estimator}'s estimate · Details → What-if → *Reset to the estimate*"
+            if s.what_if
+            else ""
+        )
         note = ""
-        if r.score is not None:
+        if s.what_if:
+            note = f"what-if: GT pose plus the sliders' error (started at {s.estimator}'s)"
+        elif r.score is not None:
             note = f"estimator **{s.estimator}** (score {r.score:.3f}, mesh {r.est_mesh})"
         elif s.estimator == WHAT_IF:
             note = "what-if: GT pose plus the sliders' error"
@@ -479,7 +551,7 @@ class ClientSession:
                 f"outcomes are being computed in the background ({where_now}); the list "
                 "fills when they are done"
             )
-        if r.selection.estimator == WHAT_IF and f not in ("all", "untested"):
+        if r.selection.is_what_if and f not in ("all", "untested"):
             return (
                 "a what-if pose is not evaluated in the background: pick a grasp with the "
                 "filter `all` and press Run trial"
@@ -875,7 +947,7 @@ class ClientSession:
         if not self.options.auto_evaluate:
             return
         evaluable = (
-            r.selection.estimator != WHAT_IF
+            not r.selection.is_what_if
             and r.instance is not None
             and r.poses is not None
             and r.grasps is not None
@@ -959,7 +1031,7 @@ class ClientSession:
             if r.instance is None or r.grasps is None or r.poses is None:
                 self.eval_panel.set_status("nothing to evaluate: " + "; ".join(r.problems))
                 return None
-            if r.selection.estimator == WHAT_IF:
+            if r.selection.is_what_if:
                 self.eval_panel.set_status(
                     "nothing to evaluate: a what-if pose is not an estimator's result"
                 )

@@ -66,11 +66,21 @@ class Selection:
     """Index (``grasp_id``) in the candidate set of (planning mesh, gripper, object)."""
     what_if_t_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     what_if_r_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """The what-if error in the object frame (mm, deg: ``T_c2o = T_c2o_gt @ E``)."""
+    what_if: bool = False
+    """What-if mode: the estimate is the GT pose plus the what-if error (the estimator and
+    condition stay chosen: the sliders start at that estimator's error)."""
     grasp_filter: str = "all"
     execute_at: ExecuteAt = "est"
 
     def with_(self, **changes: object) -> Selection:
         return replace(self, **changes)  # type: ignore[arg-type]
+
+    @property
+    def is_what_if(self) -> bool:
+        """The estimate is a what-if pose (the mode, or the pseudo-estimator of a dataset
+        without estimates), not an estimator's result."""
+        return self.what_if or self.estimator == WHAT_IF
 
 
 @dataclass(frozen=True)
@@ -91,6 +101,10 @@ class Resolved:
     """Mesh the pose was estimated against (what the red object shows)."""
     grasps: GraspSet | None = None
     problems: tuple[str, ...] = field(default_factory=tuple)
+    estimate_error: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    """The chosen estimator's own error ``(t_mm, r_deg)`` in the what-if sliders' terms
+    (:func:`error_of`), None without an estimate; also in what-if mode (where the sliders
+    start and "Reset" returns)."""
 
     @property
     def T_o2g(self) -> NDArray[np.float64] | None:
@@ -158,9 +172,15 @@ def resolve(data: InspectorData, sel: Selection) -> Resolved:
     plan_mesh, est_mesh = _split_condition(sel.condition)
     score = None
     T_c2o_est: NDArray[np.float64] | None
+    est_error: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     if sel.estimator == WHAT_IF:
         T_c2o_est = what_if_T_c2o(inst.T_c2o_gt, sel.what_if_t_mm, sel.what_if_r_deg)
         plan_mesh, est_mesh = "gt", "gt"
+    elif sel.what_if:  # the chosen estimator's condition, its pose replaced by GT + error
+        T_c2o_est = what_if_T_c2o(inst.T_c2o_gt, sel.what_if_t_mm, sel.what_if_r_deg)
+        src = data.source(sel.estimator, sel.condition)
+        est = data.estimate_for(src.name, inst) if src is not None else None
+        est_error = None if est is None else error_of(inst.T_c2o_gt, est.T_c2o)
     else:
         src = data.source(sel.estimator, sel.condition)
         est = data.estimate_for(src.name, inst) if src is not None else None
@@ -175,6 +195,7 @@ def resolve(data: InspectorData, sel: Selection) -> Resolved:
             T_c2o_est = None
         else:
             T_c2o_est, score = est.T_c2o, est.score
+            est_error = error_of(inst.T_c2o_gt, est.T_c2o)
         if src is not None and src.est_mesh not in (*data.recon_dirs, "gt"):
             est_mesh = "gt"  # the reconstruction is not available: show the GT mesh
 
@@ -213,7 +234,21 @@ def resolve(data: InspectorData, sel: Selection) -> Resolved:
         est_mesh=est_mesh,
         grasps=grasps,
         problems=tuple(problems),
+        estimate_error=est_error,
     )
+
+
+def error_of(
+    T_c2o_gt: NDArray[np.float64], T_c2o_est: NDArray[np.float64]
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """The estimate's error as the what-if sliders hold it: ``E = inv(T_c2o_gt) @ T_c2o_est``
+    in the object frame, as ``(t_mm, r_deg)`` (extrinsic x, y, z angles)."""
+    from scipy.spatial.transform import Rotation
+
+    E = np.linalg.inv(np.asarray(T_c2o_gt, dtype=np.float64)) @ np.asarray(T_c2o_est)
+    t = tuple(float(v) for v in E[:3, 3] * 1e3)
+    r = tuple(float(v) for v in Rotation.from_matrix(E[:3, :3]).as_euler("xyz", degrees=True))
+    return t, r  # type: ignore[return-value]
 
 
 @dataclass

@@ -14,6 +14,10 @@ The public API a library user needs, re-exported here (imported lazily on first 
   :class:`GripperSpec`
 - the protocol's plans and rows: :func:`library_trials`, :func:`gt_trials`, :func:`est_trials`,
   :func:`trial_row`
+- the stage sequence (the runner's and the inspector's): :func:`library_stage`,
+  :func:`evaluation_stage`
+- how far one grasp tolerates an error: :func:`tolerance_sweep`, :func:`axis_error`,
+  :class:`ToleranceSweep`
 - experiments: :func:`load_config`, :func:`run_experiment`, :class:`ResultsStore`
 - pose errors (BOP toolkit definitions): :func:`compute_pose_errors`, :func:`te`, :func:`re`,
   :func:`add`, :func:`adi`, :func:`mssd`, :func:`mspd`, :class:`PoseErrors`
@@ -47,9 +51,14 @@ if TYPE_CHECKING:
     from .protocol import trial_row as trial_row
     from .runner import run_experiment as run_experiment
     from .sampling import sample_antipodal_grasps as sample_antipodal_grasps
+    from .stages import evaluation_stage as evaluation_stage
+    from .stages import library_stage as library_stage
     from .statistics import bootstrap_mean_ci as bootstrap_mean_ci
     from .statistics import paired_comparison as paired_comparison
     from .store import ResultsStore as ResultsStore
+    from .tolerance import ToleranceSweep as ToleranceSweep
+    from .tolerance import axis_error as axis_error
+    from .tolerance import tolerance_sweep as tolerance_sweep
     from .trial import TrialResult as TrialResult
     from .trial import TrialSettings as TrialSettings
     from .trial import run_trial as run_trial
@@ -75,7 +84,12 @@ _WHERE = {
     "sample_antipodal_grasps": "sampling",
     "bootstrap_mean_ci": "statistics",
     "paired_comparison": "statistics",
+    "evaluation_stage": "stages",
+    "library_stage": "stages",
     "ResultsStore": "store",
+    "ToleranceSweep": "tolerance",
+    "axis_error": "tolerance",
+    "tolerance_sweep": "tolerance",
     "TrialResult": "trial",
     "TrialSettings": "trial",
     "run_trial": "trial",

@@ -1068,3 +1068,48 @@ def test_demo_results_are_the_experiments_gt_rows_and_fill_the_known_rows(
     assert len(a) and a.astype(str).equals(b.astype(str)), a.compare(b)
     known = d.known_rows()
     assert len(known) == len(mine)  # nothing evaluated in the cache yet: the run's rows
+
+
+def test_what_if_is_a_mode_that_starts_at_the_estimate_and_sweeps(data, pool) -> None:
+    """The sliders start at the estimate's own error (they reproduce its pose); moving one
+    turns what-if mode on without touching the Estimator dropdown; Reset returns to the
+    estimate; the tolerance sweep runs the grasp at 0-2x that error with the experiment's
+    settings (1x: the est trial itself) and refuses a what-if pose."""
+    from app.scene import what_if_T_c2o
+    from app.sweeps import SWEEP_STEPS
+
+    s = _session(data, pool)
+    try:
+        r = s.select(estimator="gdrnppso", condition="gt->gt", grasp=0)
+        assert r.T_c2o_est is not None and r.estimate_error is not None
+        t, rot = s.whatif.get()
+        T = what_if_T_c2o(r.instance.T_c2o_gt, t, rot)
+        assert np.linalg.norm(T[:3, 3] - r.T_c2o_est[:3, 3]) < 1.5e-3  # 0.5 mm slider steps
+        assert not s.whatif.mode.value and not s.selection.what_if
+        moved = (t[0] + 5.0, t[1], t[2])
+        s._on_what_if(moved, rot)  # the user drags tx
+        assert s.selection.what_if and s.selection.estimator == "gdrnppso"
+        assert s.select_panel.estimator.value == "gdrnppso" and s.whatif.mode.value
+        assert "What-if mode" in s.what_if_banner.content
+        np.testing.assert_allclose(
+            s.resolved.T_c2o_est, what_if_T_c2o(r.instance.T_c2o_gt, moved, rot), atol=1e-12
+        )
+        s.tolerance_sweep("the estimate's error", wait=True)
+        assert "cannot sweep" in s.whatif.sweep_status.content
+        assert "what-if mode off" in s.whatif.sweep_status.content
+        s.reset_what_if()
+        assert not s.selection.what_if and not s.whatif.mode.value
+        assert s.what_if_banner.content == ""
+        np.testing.assert_allclose(s.resolved.T_c2o_est, r.T_c2o_est, atol=1e-12)
+        s.tolerance_sweep("the estimate's error", wait=True)
+        sweep = s.last_sweep
+        assert sweep is not None and len(sweep.outcomes) == SWEEP_STEPS
+        assert sweep.scales[5] == pytest.approx(1.0)
+        s.trial_panel.full_lift.value = False  # the experiment's settings: the stored trial
+        direct = _direct(s)  # the grasp at the estimate
+        assert sweep.outcomes[5] == direct.outcome
+        assert sweep.summary() in s.whatif.sweep_status.content
+        assert s.whatif.sweep_plot is not None
+    finally:
+        s.close()
+        s.client.server.stop()

@@ -48,6 +48,41 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
+    t = subparsers.add_parser(
+        "tolerance",
+        help="how far one grasp tolerates a pose error (a sweep of trials)",
+        description=(
+            "Run grasp K at the pose error scaled 0 ... --max-scale along its direction "
+            "(--pose-error), or along one axis (--axis tx|ty|tz|rx|ry|rz up to --amplitude mm or "
+            "deg), with the physical object at its true pose, and print each trial's outcome and "
+            "up to where the grasp holds."
+        ),
+    )
+    t.add_argument("--mesh", required=True, type=Path, help="object mesh (.ply/.obj/...)")
+    t.add_argument(
+        "--mesh-units", choices=("mm", "m"), default="mm", help="mesh file units (default mm)"
+    )
+    t.add_argument("--gripper", required=True, help="gripper name, e.g. franka")
+    add_grippers_argument(t)
+    t.add_argument("--grasps", required=True, type=Path, help="grasp set (.npz)")
+    t.add_argument("--grasp-id", required=True, type=int, metavar="K", help="grasp index")
+    t.add_argument(
+        "--pose-error",
+        default=None,
+        metavar='"tx ty tz rx ry rz"',
+        help="the error to scale (mm, degrees, object frame); or --axis",
+    )
+    t.add_argument("--axis", choices=("tx", "ty", "tz", "rx", "ry", "rz"), default=None)
+    t.add_argument(
+        "--amplitude", type=float, default=20.0, help="--axis: the largest error (mm or deg)"
+    )
+    t.add_argument("--steps", type=int, default=11, help="trials in the sweep (default 11)")
+    t.add_argument(
+        "--max-scale", type=float, default=2.0, help="--pose-error: largest multiple (default 2)"
+    )
+    t.add_argument("--json", action="store_true", help="print one JSON object")
+    t.set_defaults(func=run_tolerance)
+
 
 def parse_pose_error(text: str) -> np.ndarray:
     """``"tx ty tz rx ry rz"`` (mm, degrees) -> (4, 4) error transform in metres."""
@@ -63,16 +98,12 @@ def parse_pose_error(text: str) -> np.ndarray:
     return make_transform(euler_xyz_deg_to_matrix(*vals[3:]), np.array(vals[:3]) / 1000.0)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the trial and print its outcome, phase, steps and time."""
-    # heavy imports (pybullet, trimesh) here, so `graspbench --help` starts fast
+def _load(args: argparse.Namespace):
+    """The mesh, gripper and grasp set of a ``trial`` / ``tolerance`` call, checked."""
     from ..grasps import load_grasps
     from ..grippers import get_gripper
     from ..meshes import load_object_mesh
-    from ..trial import TrialSettings, run_trial
 
-    if args.record is not None:  # before the trial: a bad destination must not waste it
-        check_output_file(args.record, option="--record")
     mesh = load_object_mesh(args.mesh, file_units=args.mesh_units)
     spec = get_gripper(args.gripper, grippers_dir=args.grippers)
     grasps = load_grasps(args.grasps)
@@ -84,6 +115,65 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(
             f"--grasp-id: {args.grasp_id} is out of range (the set has {len(grasps)} grasps)"
         )
+    return mesh, spec, grasps
+
+
+def run_tolerance(args: argparse.Namespace) -> int:
+    """Run the sweep and print each trial and where the grasp stops holding."""
+    from ..tolerance import axis_error, tolerance_sweep
+
+    if (args.pose_error is None) == (args.axis is None):
+        raise ValueError("tolerance: give --pose-error (the error to scale) or --axis")
+    mesh, spec, grasps = _load(args)
+    if args.axis is not None:
+        error, along, max_scale = axis_error(args.axis, args.amplitude), args.axis, 1.0
+    else:
+        error, along = parse_pose_error(args.pose_error), "the estimate's error"
+        max_scale = args.max_scale
+    sweep = tolerance_sweep(
+        spec,
+        mesh,
+        np.eye(4),
+        grasps.T_o2g[args.grasp_id],
+        float(grasps.width_m[args.grasp_id]),
+        error,
+        along=along,
+        steps=args.steps,
+        max_scale=max_scale,
+    )
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "grasp_id": args.grasp_id,
+                    "gripper": spec.name,
+                    "along": sweep.along,
+                    "scales": sweep.scales,
+                    "t_mm": sweep.t_mm,
+                    "r_deg": sweep.r_deg,
+                    "outcomes": sweep.outcomes,
+                    "holds_up_to": sweep.holds_up_to,
+                    "summary": sweep.summary(),
+                }
+            )
+        )
+        return 0
+    for s, t_mm, r_deg, o in zip(
+        sweep.scales, sweep.t_mm, sweep.r_deg, sweep.outcomes, strict=True
+    ):
+        print(f"  {s:5.2f}x  {t_mm:7.2f} mm  {r_deg:6.2f} deg  {o}")
+    print(f"{args.mesh.name} / {spec.name} grasp {args.grasp_id}: {sweep.summary()}")
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the trial and print its outcome, phase, steps and time."""
+    # heavy imports (pybullet, trimesh) here, so `graspbench --help` starts fast
+    from ..trial import TrialSettings, run_trial
+
+    if args.record is not None:  # before the trial: a bad destination must not waste it
+        check_output_file(args.record, option="--record")
+    mesh, spec, grasps = _load(args)
     E = np.eye(4) if args.pose_error is None else parse_pose_error(args.pose_error)
     T_w2o_gt = np.eye(4)
     T_w2o_est = T_w2o_gt @ E
