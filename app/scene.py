@@ -447,10 +447,12 @@ class SceneView:
         *,
         scale_mm: float = 5.0,
         size_m: float = 0.1,
+        auto: bool = False,
     ) -> None:
         """A reconstruction with per-vertex colours (distance to GT) at the GT pose, with its
-        colour bar (``0`` to ``scale_mm``) standing beside the object, or none. The GT object
-        turns translucent while an overlay is shown (unless drawn as wireframe)."""
+        colour bar (``0`` to ``scale_mm``; ``auto``: labelled as the 95th percentile) standing
+        beside the object, or none. The GT object turns translucent while an overlay is shown
+        (unless drawn as wireframe)."""
         self._remove("overlay")
         self._remove("colorbar")
         for key in ("colorbar_low", "colorbar_high"):
@@ -465,9 +467,11 @@ class SceneView:
         self._nodes["overlay"] = self.scene.add_mesh_trimesh(
             "/recon_overlay", mesh, wxyz=wxyz, position=pos
         )
-        self._add_colorbar(np.asarray(T_w2o, dtype=np.float64)[:3, 3], scale_mm, size_m)
+        self._add_colorbar(np.asarray(T_w2o, dtype=np.float64)[:3, 3], scale_mm, size_m, auto)
 
-    def _add_colorbar(self, origin: NDArray[np.float64], scale_mm: float, size_m: float) -> None:
+    def _add_colorbar(
+        self, origin: NDArray[np.float64], scale_mm: float, size_m: float, auto: bool = False
+    ) -> None:
         """A vertical bar of :func:`distance_rgb` colours beside ``origin`` (world frame)."""
         n = 16
         u = (np.arange(n) + 0.5) / n
@@ -497,7 +501,7 @@ class SceneView:
         )
         self._nodes["colorbar_high"] = self.scene.add_label(
             "/overlay_colorbar_high",
-            f">= {scale_mm:g} mm from GT",
+            f">= {scale_mm:.1f} mm from GT" + (" (95th percentile)" if auto else ""),
             position=positions[-1],
             anchor="center-left",
         )

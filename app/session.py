@@ -185,7 +185,10 @@ class ClientSession:
             )
             self.eval_panel = EvaluatePanel(gui, on_evaluate=self.evaluate_all)
             self.overlay = OverlayPanel(
-                gui, methods=list(data.recon_dirs), on_change=lambda m: self.set_overlay(m)
+                gui,
+                methods=list(data.recon_dirs),
+                on_change=self.set_overlay,
+                on_range=self.set_overlay_range,
             )
             self.export_panel = ExportPanel(gui, on_export=self.export)
         self._follow = True
@@ -1092,34 +1095,83 @@ class ClientSession:
                 self._update_plots()
             return self.plots
 
-    def set_overlay(self, method: str | None) -> None:
-        """Overlay reconstruction ``method`` on the GT mesh, coloured by distance (None: off)."""
+    def set_overlay(self, choice: str | None) -> None:
+        """Overlay a reconstruction on the GT mesh, coloured by distance: ``choice`` a method,
+        :data:`~app.panels.overlay.CONDITION` (the selected condition's reconstruction) or
+        None / :data:`~app.panels.overlay.OFF`."""
+        from .panels.overlay import OFF
+
         with self._lock:
-            self._overlay = method
+            self._overlay = None if choice in (None, OFF) else choice
+            self._update_overlay(self.resolved)
+
+    def set_overlay_range(self, label: str) -> None:
+        """The overlay's colour range: a key of :data:`app.overlay.RANGES`."""
+        with self._lock:
+            self._overlay_range = label
             self._update_overlay(self.resolved)
 
     def _update_overlay(self, r: Resolved) -> None:
-        method = getattr(self, "_overlay", None)
-        if method is None or r.instance is None:
+        from .overlay import (
+            RANGES,
+            colour_scale_mm,
+            distance_coloured,
+            distance_histogram,
+            overlay_summary,
+            surface_distance_m,
+            surface_distances_mm,
+        )
+        from .panels.overlay import CONDITION
+
+        choice = getattr(self, "_overlay", None)
+        if choice is None or r.instance is None:
             self.view.set_overlay(None, np.eye(4))
             self.overlay.show_stats("")
             return
-        from .overlay import distance_coloured
-
+        # the condition's reconstruction: planned on (recon->recon) or estimated against it
+        mine = r.plan_mesh if r.plan_mesh != "gt" else r.est_mesh
+        method = mine if choice == CONDITION else choice
+        if method == "gt":
+            self.view.set_overlay(None, np.eye(4))
+            self.overlay.show_stats(
+                f"the selected condition ({r.selection.condition}) uses no reconstruction: "
+                "choose one by name to see it"
+            )
+            return
+        obj = r.instance.obj_id
         try:
-            mesh, stats = self.data.cached(
-                ("overlay", method, r.instance.obj_id),
-                lambda: distance_coloured(
-                    self.data.display_mesh(method, r.instance.obj_id),
-                    self.data.gt_mesh(r.instance.obj_id),
-                ),
+            recon = self.data.display_mesh(method, obj)
+            gt = self.data.gt_mesh(obj)
+            d_mm = self.data.cached(  # per display vertex: the colours
+                ("overlay-distances", method, obj),
+                lambda: surface_distance_m(recon.vertices, gt) * 1e3,
+            )
+            d_area = self.data.cached(  # over the full mesh's surface: the numbers
+                ("overlay-surface-distances", method, obj),
+                lambda: surface_distances_mm(self.data.mesh(method, obj), gt),
             )
         except (FileNotFoundError, ValueError) as exc:
             self.overlay.show_stats(f"overlay unavailable: {exc}")
             self.view.set_overlay(None, np.eye(4))
             return
-        self.view.set_overlay(mesh, r.instance.T_w2c @ r.instance.T_c2o_gt)
-        self.overlay.show_stats(stats)
+        label = getattr(self, "_overlay_range", next(iter(RANGES)))
+        fixed = RANGES.get(label)
+        scale = colour_scale_mm(d_area, fixed)
+        mesh = distance_coloured(recon, d_mm, scale)
+        size = float(np.linalg.norm(self.data.gt_mesh(obj).extents))
+        self.view.set_overlay(
+            mesh, r.instance.T_w2c @ r.instance.T_c2o_gt, scale_mm=scale, size_m=size,
+            auto=fixed is None,
+        )  # fmt: skip
+        tie = (
+            f"**{method}**: the selected condition's reconstruction"
+            if method == mine
+            else f"**{method}**: not the selected condition's ({r.selection.condition})"
+        )
+        self.overlay.show_stats(
+            f"{tie}  \n{overlay_summary(d_area, scale, auto=fixed is None)}",
+            distance_histogram(d_area, scale, title=f"{method}, object {obj}"),
+        )
 
     def _worst(self) -> list[tuple[str, tuple[int, int, int]]] | None:
         src = self.data.source(self.selection.estimator, self.selection.condition)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import html
 import json
+import re
 import time
 from pathlib import Path
 
@@ -1110,6 +1111,59 @@ def test_what_if_is_a_mode_that_starts_at_the_estimate_and_sweeps(data, pool) ->
         assert sweep.outcomes[5] == direct.outcome
         assert sweep.summary() in s.whatif.sweep_status.content
         assert s.whatif.sweep_plot is not None
+    finally:
+        s.close()
+        s.client.server.stop()
+
+
+def test_overlay_of_a_real_reconstruction_reads_and_follows_the_condition(tmp_path, pool, ycbv_dir):
+    """The real Poisson reconstruction of the tuna can: the overlay's numbers are the
+    registration's (mean and 95th percentile distance to the GT surface), its colours run to
+    the 95th percentile (on the colour bar) or a fixed range, it is the condition's
+    reconstruction under recon->recon and labelled as another one's under gt->gt."""
+    import json
+
+    from app.panels.overlay import CONDITION
+    from graspbench_core.config import load_config
+
+    from .conftest import experiment_toml
+
+    recon = ycbv_dir / "recon" / "berkeley_poisson"
+    reg = json.loads((recon / "registration.json").read_text())["6"]
+    path = experiment_toml(
+        tmp_path / "exp.toml",
+        store=tmp_path / "store",
+        objects=(6,),
+        conditions=("gt->gt", "recon->recon"),
+        extra=f'[[estimators]]\nname = "on_poisson"\nmesh = "berkeley_poisson"\n'
+        f'results = "{GDRNPP}"\n',
+    )
+    path.write_text(
+        path.read_text().replace(
+            "[mesh_sources]\n", f'[mesh_sources]\nberkeley_poisson = "{recon}"\n'
+        )
+    )
+    d = InspectorData.from_config(load_config(path))
+    s = _session(d, pool)
+    try:
+        s.select(image=(48, 1), inst=1, estimator="on_poisson",
+                 condition="berkeley_poisson->berkeley_poisson")  # fmt: skip
+        s.set_overlay(CONDITION)
+        text = s.overlay.stats.content
+        assert "**berkeley_poisson**: the selected condition's reconstruction" in text
+        mean = float(re.search(r"mean (\d+\.\d+) mm", text)[1])
+        p95 = float(re.search(r"95% (\d+\.\d+) mm", text)[1])
+        assert abs(mean - reg["recon_to_gt_mean_mm"]) < 0.35, (mean, reg)
+        assert abs(p95 - reg["recon_to_gt_p95_mm"]) < 0.6, (p95, reg)
+        high = s.view._nodes["colorbar_high"].text
+        assert f">= {p95:.1f} mm from GT (95th percentile)" == high
+        assert s.overlay.histogram is not None and s.overlay.histogram.visible
+        s.set_overlay_range("fixed 5 mm")
+        assert s.view._nodes["colorbar_high"].text == ">= 5.0 mm from GT"
+        s.select(estimator="gdrnppso", condition="gt->gt")
+        assert "uses no reconstruction" in s.overlay.stats.content
+        s.set_overlay("berkeley_poisson")
+        assert "not the selected condition's (gt->gt)" in s.overlay.stats.content
     finally:
         s.close()
         s.client.server.stop()
