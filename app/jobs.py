@@ -141,6 +141,8 @@ class TrialJob:
     streamed: bool = False
     started_s: float = field(default_factory=time.perf_counter)
     first_frame_s: float | None = None
+    picked_s: float | None = None
+    """When a worker took the job from its queue (``perf_counter``)."""
     done_s: float | None = None
     cancelled: threading.Event = field(default_factory=threading.Event)
     done: threading.Event = field(default_factory=threading.Event)

@@ -56,6 +56,8 @@ PANEL_WIDTH_PX = 380
 """The control panel's width: at 1024 px the 3D view keeps 63 % of the window."""
 CAMERA_MOVED_M = 1e-3
 """The browser's camera this far (m) from where the page put it: the user moved it."""
+QUEUED_AFTER_S = 0.3
+"""A click still waiting for a worker after this long (s) says "queued (n ahead)"."""
 CAMERA_ECHO_S = 1.0
 """Camera updates this soon (s) after the page placed the camera are the browser's echo."""
 
@@ -787,7 +789,22 @@ class ClientSession:
             job.add_done_callback(lambda j, r=r: self._trial_done(j, r))
             self.player.load(job)
             self.trial_panel.set_playing(True)
+            threading.Thread(
+                target=self._watch_queue, args=(job,), name="queue-watch", daemon=True
+            ).start()
             return job
+
+    def _watch_queue(self, job: TrialJob) -> None:
+        """While every worker is busy, say so: ``queued (n ahead)`` until one takes the job."""
+        shown = None
+        while not self._closed and not job.done.is_set() and job.picked_s is None:
+            n = self.pool.ahead(job)
+            if n is None:
+                break
+            if n != shown and time.perf_counter() - job.started_s > QUEUED_AFTER_S:
+                self.trial_panel.show_queued(n)
+                shown = n
+            job.done.wait(0.1)
 
     def _trial_done(self, job: TrialJob, r: Resolved) -> None:
         if self._closed or job.error == "cancelled" or job.cancelled.is_set():
@@ -795,10 +812,13 @@ class ClientSession:
         out = job.outcome
         assert out is not None
         stored = self._stored_outcome(r)
-        first = (job.first_frame_s - job.started_s) * 1e3 if job.first_frame_s else float("nan")
+        picked = job.picked_s or job.started_s
+        first = (job.first_frame_s - picked) * 1e3 if job.first_frame_s else float("nan")
+        waited = picked - job.started_s
         timing = (
-            f"sim {out.sim_time_s:.2f} s in {out.wall_time_s * 1e3:.0f} ms wall · first "
-            f"frame after {first:.0f} ms · {len(job.frames)} frames"
+            (f"waited {waited:.1f} s for a free worker · " if waited >= QUEUED_AFTER_S else "")
+            + f"sim {out.sim_time_s:.2f} s in {out.wall_time_s * 1e3:.0f} ms wall · first "
+            f"frame {first:.0f} ms after a worker took it · {len(job.frames)} frames"
         )
         whole_lift = job.request.settings is not None and not job.request.settings.early_lift_end
         frames = job.snapshot()

@@ -255,7 +255,17 @@ class _Lanes:
                 self._cv.wait()
             if self._closed:
                 return None
-            return self._interactive.popleft() if self._interactive else self._batch.popleft()
+            job = self._interactive.popleft() if self._interactive else self._batch.popleft()
+            job.picked_s = time.perf_counter()
+            return job
+
+    def ahead(self, job: TrialJob) -> int | None:
+        """How many queued jobs a worker takes before ``job`` (None: not queued any more)."""
+        with self._cv:  # by identity: jobs are dataclasses holding arrays
+            for k, queued in enumerate((*self._interactive, *self._batch)):
+                if queued is job:
+                    return k
+            return None
 
     def _loop(self, takes_batch: bool, run: Callable[[TrialJob], None]) -> None:
         while (job := self._next(takes_batch)) is not None:
@@ -330,6 +340,10 @@ class TrialPool:
         job = TrialJob(request=request)
         self._lanes.submit(job, interactive=interactive)
         return job
+
+    def ahead(self, job: TrialJob) -> int | None:
+        """Jobs a worker takes before ``job``; None once a worker has it (or it ended)."""
+        return self._lanes.ahead(job)
 
     def start_workers(self, warm: TrialRequest | None = None) -> threading.Thread:
         """Start the worker processes in the background (and build ``warm``'s world in each).

@@ -1167,3 +1167,33 @@ def test_overlay_of_a_real_reconstruction_reads_and_follows_the_condition(tmp_pa
     finally:
         s.close()
         s.client.server.stop()
+
+
+def test_a_click_waiting_for_a_worker_says_queued(data) -> None:
+    """One busy worker: a Run trial click says "queued (n ahead)" until the worker takes it,
+    then runs; the timing line says how long it waited."""
+    one = TrialPool(1, kind="thread", interactive_workers=0)
+    s = _session(data, one)
+    try:
+        for image in data.images:  # a grasp that holds: the whole lift, the longest trials
+            s.select(image=image, inst=0, gripper="robotiq_2f_85")
+            try:
+                _select_a_grasp_that_closes(s, "success")
+                break
+            except pytest.fail.Exception:
+                continue
+        req = s.trial_request()
+        busy = [one.submit(req) for _ in range(12)]  # the worker's and 11 queued first
+        job = s.run_trial()
+        deadline = time.perf_counter() + 30
+        while "queued" not in s.trial_panel.phase.content and time.perf_counter() < deadline:
+            time.sleep(0.05)
+        assert re.search(r"queued \(\d+ ahead\)", s.trial_panel.phase.content)
+        assert job.done.wait(120) and all(b.done.wait(120) for b in busy)
+        _wait_played(s)
+        assert "waited" in s.trial_panel.timing.content
+        assert s.trial_panel.outcome.content.count('data-outcome="') == 1
+    finally:
+        s.close()
+        s.client.server.stop()
+        one.shutdown()

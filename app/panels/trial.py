@@ -166,6 +166,13 @@ class TrialPanel:
         self.play_button.disabled = True
         self._set_marks([], 0, 0)
 
+    def show_queued(self, ahead: int) -> None:
+        """The click waits for a worker: how many trials go first."""
+        self.phase.content = (
+            f'<div data-phase="queued">Phase: <b>queued ({ahead} ahead)</b>: every worker is '
+            "busy; it starts when one is free</div>"
+        )
+
     def finished(
         self,
         outcome: str,
