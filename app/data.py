@@ -33,7 +33,7 @@ from graspbench_core.config import ExperimentConfig
 from graspbench_core.demo.reconstructions import METHODS
 from graspbench_core.grasps import GraspSet, reuse_problem, store_candidates_path
 from graspbench_core.grippers import GRIPPER_NAMES, GripperSpec, get_gripper
-from graspbench_core.meshes import load_object_mesh
+from graspbench_core.meshes import decimated, load_object_mesh
 from graspbench_core.pose_errors import ModelErrorContext, PoseErrors, compute_pose_errors, te
 from graspbench_core.vocabulary import condition_of
 
@@ -84,15 +84,7 @@ def decimate_for_display(
     mesh: trimesh.Trimesh, max_faces: int = DISPLAY_MAX_FACES
 ) -> trimesh.Trimesh:
     """A copy of ``mesh`` with at most about ``max_faces`` faces (quadric decimation)."""
-    if len(mesh.faces) <= max_faces:
-        return mesh.copy()
-    import fast_simplification
-
-    v = np.asarray(mesh.vertices, dtype=np.float32)
-    f = np.asarray(mesh.faces)
-    reduction = min(0.99, 1.0 - max_faces / len(f))
-    v2, f2 = fast_simplification.simplify(v, f, reduction)
-    return trimesh.Trimesh(vertices=np.asarray(v2, dtype=np.float64), faces=f2, process=False)
+    return decimated(mesh, max_faces)
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,9 @@ server with no clients, whose scene serializer records the frames with their tim
 - ``recording.viser``, viser's static client ``index.html`` (copied from the installed viser
   package: the offline equivalent of ``viser-build-client``) and ``open.html`` from the
   repository's ``static/`` folder, which opens the client on the recording (needs HTTP);
+- ``replay.mp4`` and ``replay.gif``: the replay rendered on this machine's CPU
+  (:mod:`graspbench_core.video`: GT green, estimate red outline, gripper, outcome and phase as
+  captions);
 - ``replay.json`` (what was exported) and ``README.txt`` (how to open it);
 
 and ``<folder>.zip`` holds all of them (what a remote user downloads).
@@ -20,6 +23,7 @@ Exports go under :func:`default_export_root` (the per-user cache) unless the ser
 from __future__ import annotations
 
 import base64
+import html
 import json
 import logging
 import shutil
@@ -32,10 +36,12 @@ from typing import BinaryIO
 import numpy as np
 import viser
 
+from graspbench_core.grippers.display import GripperDisplay
+from graspbench_core.meshes import decimated
 from graspbench_core.trial import TrialFrame
+from graspbench_core.vocabulary import OUTCOME_COLORS
 
 from .data import InspectorData, safe_name
-from .gripper_view import GripperDisplay
 from .scene import SceneView, outcome_rgb
 from .state import Resolved
 
@@ -58,6 +64,7 @@ export), read with :mod:`importlib.resources` so an installed wheel exports too.
 
 README_TEXT = """graspbench replay: {title}
 
+replay.mp4 / replay.gif: the replay as a video (to share or put on a slide).
 Open replay.html in a browser (double click: it holds the recording and the player; no server
 or network needed). Or serve this folder with any static host, e.g.
     python -m http.server -d .
@@ -89,10 +96,29 @@ def zip_export(folder: Path) -> Path:
     return atomic_write(out, write, fsync=False)
 
 
-def embedded_player_html(recording: bytes) -> str:
+def caption_html(title: str, outcome: str, reason: str) -> str:
+    """The replay page's caption: what was run, the outcome in its colour with the reason, and
+    the legend of the view's colours (``data-caption``), fixed over the player."""
+    from .panels.view import compact_legend_html
+
+    color = OUTCOME_COLORS.get(outcome, "#000000")
+    return (
+        '<div data-caption="1" style="position:fixed;left:12px;bottom:12px;max-width:560px;'
+        "z-index:1000;background:rgba(255,255,255,0.92);padding:8px 10px;border-radius:6px;"
+        'font:13px sans-serif;box-shadow:0 1px 4px rgba(0,0,0,0.2)">'
+        f"<div>{html.escape(title)}</div>"
+        f'<div>Outcome: <b style="color:{color}">{html.escape(outcome)}</b>'
+        + (f" · {html.escape(reason)}" if reason else "")
+        + "</div>"
+        + compact_legend_html()
+        + "</div>"
+    )
+
+
+def embedded_player_html(recording: bytes, caption: str = "") -> str:
     """viser's static client with ``recording`` embedded (``window.__VISER_EMBED_DATA__``, the
     client's own embedding, as ``StateSerializer.as_html`` writes it): one file that plays the
-    replay from disk."""
+    replay from disk; ``caption`` (HTML) is shown over it."""
     client = (viser_client_build() / "index.html").read_text(encoding="utf-8")
     data = base64.b64encode(recording).decode("ascii")
     inject = (
@@ -100,7 +126,11 @@ def embedded_player_html(recording: bytes) -> str:
         "window.__VISER_EMBED_CONFIG__={darkMode:false};</script>"
     )
     head_end = client.index("</head>")
-    return client[:head_end] + inject + client[head_end:]
+    page = client[:head_end] + inject + client[head_end:]
+    if caption:
+        body_end = page.rindex("</body>")
+        page = page[:body_end] + caption + page[body_end:]
+    return page
 
 
 def static_file(name: str) -> bytes:
@@ -127,10 +157,13 @@ def export_replay(
     frames: list[TrialFrame],
     display: GripperDisplay,
     outcome: str,
+    reason: str = "",
+    video: bool = True,
 ) -> Path:
-    """Write ``<out_root>/<name>/`` (``replay.html``, ``recording.viser``, ``index.html``,
-    ``open.html``, ``replay.json``, ``README.txt``) and ``<out_root>/<name>.zip``; returns the
-    folder."""
+    """Write ``<out_root>/<name>/`` (``replay.html`` with the outcome, its ``reason`` and the
+    legend, ``recording.viser``, ``index.html``, ``open.html``, ``replay.mp4`` and
+    ``replay.gif`` rendered on this machine (``video``), ``replay.json``, ``README.txt``) and
+    ``<out_root>/<name>.zip``; returns the folder."""
     r = resolved
     if r.instance is None or r.poses is None or not frames:
         raise ValueError("nothing to export: no instance, pose or replay frames")
@@ -195,9 +228,33 @@ def export_replay(
         ser.insert_sleep(1.0)
         recording = ser.serialize()  # once: viser's serializer refuses a second call
         (out / "recording.viser").write_bytes(recording)
-        (out / "replay.html").write_text(embedded_player_html(recording), encoding="utf-8")
+        title = f"{s.gripper}, grasp {s.grasp} ({s.estimator}, {s.condition})"
+        (out / "replay.html").write_text(
+            embedded_player_html(recording, caption_html(title, outcome, reason)),
+            encoding="utf-8",
+        )
     finally:
         server.stop()
+    if video:
+        from graspbench_core.video import VideoScene, render_frames, write_video
+
+        est_mesh = data.display_mesh(r.est_mesh if r.est_mesh else "gt", inst.obj_id)
+        scene = VideoScene(
+            frames=frames,
+            gt_mesh=decimated(data.display_mesh("gt", inst.obj_id), 1500),
+            display=display,
+            est_mesh=decimated(est_mesh, 400),
+            T_w2o_est=r.poses.T_w2o_est,
+            outcome=outcome,
+            reason=reason,
+            title=f"scene {inst.scene_id} image {inst.im_id} #{inst.inst} obj {inst.obj_id} · "
+            f"{s.gripper} · grasp {s.grasp} · {s.estimator}",
+            view_from_w=np.asarray(inst.T_w2c)[:3, 3],
+        )
+        images = render_frames(scene)
+        write_video(images, out / "replay.mp4")
+        small = [im.resize((im.width // 2, im.height // 2)) for im in images[::2]]
+        write_video(small, out / "replay.gif", fps=15)
     shutil.copy2(viser_client_build() / "index.html", out / "index.html")
     (out / "open.html").write_bytes(static_file("open.html"))
     meta = {
@@ -216,6 +273,7 @@ def export_replay(
         "viser_version": viser.__version__,
         "dataset": str(data.dataset_root),
     }
+    meta["reason"] = reason
     (out / "replay.json").write_text(json.dumps(meta, indent=2))
     title = f"{s.gripper}, grasp {s.grasp}, {outcome} ({s.estimator}, {s.condition})"
     (out / "README.txt").write_text(README_TEXT.format(title=title))

@@ -18,6 +18,8 @@ import trimesh
 import viser
 from numpy.typing import NDArray
 
+from graspbench_core.grippers.display import GripperDisplay
+from graspbench_core.meshes import decimated
 from graspbench_core.transforms import (
     euler_xyz_deg_to_matrix,
     invert,
@@ -26,8 +28,6 @@ from graspbench_core.transforms import (
     quat_wxyz_to_matrix,
 )
 from graspbench_core.vocabulary import OUTCOME_COLORS
-
-from .gripper_view import GripperDisplay
 
 __all__ = [
     "COLOR_EST",
@@ -311,7 +311,7 @@ class SceneView:
             position=pos,
             visible=self.shown["est"],
         )
-        wire = _decimated(est_mesh, EST_WIRE_FACES)
+        wire = decimated(est_mesh, EST_WIRE_FACES)
         self._nodes["object_est_wire"] = self._mesh(
             "/object_est/wire",
             np.asarray(wire.vertices, dtype=np.float32),
@@ -761,16 +761,6 @@ def distance_rgb(d_mm: NDArray[np.float64], scale_mm: float) -> NDArray[np.uint8
     return np.stack(
         [255 * u, 60 * (1 - np.abs(2 * u - 1)), 255 * (1 - u), np.full_like(u, 255)], axis=1
     ).astype(np.uint8)
-
-
-def _decimated(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
-    """A copy of ``mesh`` with about ``faces`` faces (itself when already that small)."""
-    if len(mesh.faces) <= faces:
-        return mesh
-    try:
-        return mesh.simplify_quadric_decimation(face_count=faces)
-    except Exception:  # no decimation backend: the full mesh's wireframe
-        return mesh
 
 
 def _wxyz_to_matrix(wxyz: Any) -> NDArray[np.float64]:

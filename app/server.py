@@ -205,7 +205,8 @@ class InspectorServer:
         def body() -> None:
             t0 = time.perf_counter()
             try:
-                from .gripper_view import GripperDisplay
+                from graspbench_core.grippers.display import GripperDisplay
+
                 from .state import Selection, resolve
 
                 d = self.data

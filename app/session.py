@@ -21,12 +21,13 @@ import pandas as pd
 import viser
 
 from graspbench_core import metrics
+from graspbench_core.grippers.display import GripperDisplay
 from graspbench_core.trial import TrialFrame
+from graspbench_core.trial_story import story_markdown, story_reason, trial_story
 
 from .background import Evaluation, background_evaluations, evaluation_key
 from .data import WHAT_IF, InspectorData
 from .first_view import FirstView, first_view_scout
-from .gripper_view import GripperDisplay
 from .jobs import TrialJob, TrialRequest, trial_api
 from .live import LiveRows
 from .panels import (
@@ -46,7 +47,6 @@ from .replay import ReplayPlayer, phase_starts
 from .scene import SceneView, frame_grasp, look_from, outcome_rgb
 from .state import GraspOutcomes, Resolved, Selection, filter_grasps, resolve, store_condition
 from .trial_pool import TrialPool
-from .trial_story import story_markdown, story_reason, trial_story
 
 __all__ = ["ClientSession", "SessionOptions"]
 
@@ -1199,6 +1199,16 @@ class ClientSession:
             return []
         return self.data.worst.get(src.name, on_ready=self._update_plots)
 
+    @staticmethod
+    def _shown_reason(rec: _TrialRecord) -> str:
+        """The outcome label's reason of a finished trial (as the page shows it)."""
+        out = rec.job.outcome
+        if out is None:
+            return ""
+        return story_reason(trial_story(rec.job.snapshot(), out.result), out.outcome) or str(
+            out.reason
+        )
+
     def export(self) -> str:
         """Write the current replay (self-contained ``replay.html``, recording, player) under
         the export folder and send its zip to the browser as a download; returns the folder."""
@@ -1215,6 +1225,7 @@ class ClientSession:
             frames=rec.job.snapshot(),
             display=display,
             outcome=rec.job.outcome.outcome if rec.job.outcome else "",
+            reason=self._shown_reason(rec),
         )
         archive = out.with_suffix(".zip")
         try:

@@ -175,3 +175,17 @@ def mesh_content_hash(mesh: trimesh.Trimesh) -> str:
     h.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
     h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
     return h.hexdigest()[:16]
+
+
+def decimated(mesh: trimesh.Trimesh, max_faces: int) -> trimesh.Trimesh:
+    """A copy of ``mesh`` with at most about ``max_faces`` faces (quadric decimation with
+    fast-simplification; for display and rendering: physics keeps the full mesh)."""
+    if len(mesh.faces) <= max_faces:
+        return mesh.copy()
+    import fast_simplification
+
+    v = np.asarray(mesh.vertices, dtype=np.float32)
+    f = np.asarray(mesh.faces)
+    reduction = min(0.99, 1.0 - max_faces / len(f))
+    v2, f2 = fast_simplification.simplify(v, f, reduction)
+    return trimesh.Trimesh(vertices=np.asarray(v2, dtype=np.float64), faces=f2, process=False)

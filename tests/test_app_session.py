@@ -287,12 +287,34 @@ def test_export_writes_recording_and_page(data, pool, tmp_path: Path) -> None:
         # the self-contained page holds the recording (opens from disk: no fetch)
         page = (out / "replay.html").read_text()
         assert "window.__VISER_EMBED_DATA__=" in page and len(page) > rec.stat().st_size
+        # the page carries the outcome, its reason (the label's) and the legend
+        assert 'data-caption="1"' in page and 'data-legend="compact"' in page
+        assert html.escape(meta["reason"]) in page and meta["reason"]
+        assert (
+            meta["reason"] in s.trial_panel.outcome.content
+            or html.escape(meta["reason"]) in s.trial_panel.outcome.content
+        )
+        # the replay as videos rendered on the server: decodable, one frame per sample
+        import av
+        from PIL import Image
+
+        with av.open(str(out / "replay.mp4")) as video:
+            decoded = list(video.decode(video=0))
+        assert len(decoded) == len(s.trial.job.frames)
+        assert decoded[0].width == 720 and decoded[0].height == 540
+        gif = Image.open(out / "replay.gif")
+        assert gif.n_frames == (len(s.trial.job.frames) + 1) // 2
+        # the GT object's green is in the picture
+        px = np.asarray(decoded[-1].to_image()).reshape(-1, 3).astype(int)
+        green = (abs(px[:, 1] - 170) < 40) & (px[:, 0] < 90) & (px[:, 2] < 110)
+        assert green.sum() > 500
         archive = out.with_suffix(".zip")
         assert s.client.downloads == [(archive.name, archive.stat().st_size)]
         import zipfile
 
         names = set(zipfile.ZipFile(archive).namelist())
         expected = {"replay.html", "recording.viser", "index.html", "open.html", "replay.json"}
+        expected |= {"replay.mp4", "replay.gif"}
         assert {f"{out.name}/{n}" for n in expected} <= names
     finally:
         s.close()
@@ -778,7 +800,7 @@ def test_outcome_panel_explains_with_numbers_and_a_stale_outcome_is_marked(data,
         last = j if phases[j] == "close" else j - 1  # the phase's own frames, as the strip
         assert f"| close | {i + 1}–{last + 1} | {moved:.1f} mm |" in story
         # the label's reason is the story's, in its numbers
-        from app.trial_story import story_reason, trial_story
+        from graspbench_core.trial_story import story_reason, trial_story
 
         reason = story_reason(trial_story(job.frames, job.outcome.result), job.outcome.outcome)
         assert reason and html.escape(reason) in s.trial_panel.outcome.content
@@ -995,7 +1017,7 @@ def test_a_pushed_away_no_contact_says_so() -> None:
     """The label's reason agrees with the story: a finger touched and the object went 30 mm
     while closing, no finger holds it after: "pushed away", with who, when and how far; with
     nothing touching: "closed on air"."""
-    from app.trial_story import story_reason, trial_story
+    from graspbench_core.trial_story import story_reason, trial_story
 
     eye = np.eye(4)
     frames = []

@@ -29,7 +29,7 @@ SCRIPT = textwrap.dedent(
 
     from app.data import InspectorData
     from app.export import export_replay
-    from app.gripper_view import GripperDisplay
+    from graspbench_core.grippers.display import GripperDisplay
     from app.jobs import frames_from_recording
     from app.state import Selection, resolve
     from graspbench_core.trial import run_trial

@@ -45,6 +45,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="fast (default) or the full-length reference protocol",
     )
     p.add_argument("--record", type=Path, default=None, help="write the recording (.json)")
+    p.add_argument(
+        "--video",
+        type=Path,
+        default=None,
+        metavar="OUT.mp4",
+        help="render the replay (GT green, estimate red outline, gripper, outcome and phase as "
+        "captions) to an .mp4 or .gif, on the CPU",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
@@ -166,6 +174,38 @@ def run_tolerance(args: argparse.Namespace) -> int:
     return 0
 
 
+def _write_video(args: argparse.Namespace, spec, mesh, result, T_w2o_est) -> None:
+    """Render the trial's recording to ``args.video``."""
+    from ..grippers.display import GripperDisplay
+    from ..meshes import decimated
+    from ..trial_story import story_reason, trial_story
+    from ..video import VideoScene, replay_video
+
+    frames = list(result.recording.frames()) if result.recording is not None else []
+    if not frames:
+        raise ValueError(f"--video {args.video}: the trial recorded no frames ({result.reason})")
+    shown = decimated(mesh, 1500)
+    display = GripperDisplay(spec, max_faces=1500)
+    try:
+        reason = story_reason(trial_story(frames, result), result.outcome) or result.reason
+        replay_video(
+            VideoScene(
+                frames=frames,
+                gt_mesh=shown,
+                display=display,
+                est_mesh=decimated(mesh, 400) if T_w2o_est is not None else None,
+                T_w2o_est=T_w2o_est,
+                outcome=result.outcome,
+                reason=reason,
+                title=f"{args.mesh.name} · {spec.display_name} · grasp {args.grasp_id}"
+                + (f" · pose error {args.pose_error}" if args.pose_error else ""),
+            ),
+            args.video,
+        )
+    finally:
+        display.close()
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the trial and print its outcome, phase, steps and time."""
     # heavy imports (pybullet, trimesh) here, so `graspbench --help` starts fast
@@ -173,6 +213,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.record is not None:  # before the trial: a bad destination must not waste it
         check_output_file(args.record, option="--record")
+    if args.video is not None:
+        check_output_file(args.video, option="--video")
+        if args.video.suffix.lower() not in (".mp4", ".gif"):
+            raise ValueError(f"--video {args.video}: expected a .mp4 or .gif file name")
     mesh, spec, grasps = _load(args)
     E = np.eye(4) if args.pose_error is None else parse_pose_error(args.pose_error)
     T_w2o_gt = np.eye(4)
@@ -186,10 +230,12 @@ def run(args: argparse.Namespace) -> int:
         T_w2g,
         float(grasps.width_m[args.grasp_id]),
         settings=settings,
-        record=args.record is not None,
+        record=args.record is not None or args.video is not None,
     )
     if args.record is not None and result.recording is not None:
         result.recording.save_json(args.record)
+    if args.video is not None:
+        _write_video(args, spec, mesh, result, T_w2o_est if args.pose_error else None)
     if args.json:
         d = result.to_json_dict()
         d.update(
@@ -210,4 +256,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {result.reason}")
         if args.record is not None:
             print(f"  recording ({len(result.recording or ())} samples): {args.record}")
+        if args.video is not None:
+            print(f"  video: {args.video}")
     return 0

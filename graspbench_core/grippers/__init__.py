@@ -7,7 +7,7 @@
 - :mod:`.registry`: :func:`get_gripper`, a name resolved to a calibrated spec;
 - :mod:`.pybullet_model`: the model loaded in PyBullet (driver and slaved followers, finger
   contacts, the measured jaw-width table);
-- :mod:`.display`: posed display meshes for the web app.
+- :mod:`.display`: posed display meshes (the inspector, rendered videos).
 
 The names below are imported lazily (on first access), so ``import graspbench_core.grippers``
 (the config reads :data:`GRIPPER_NAMES`) loads neither PyBullet nor trimesh.
@@ -26,6 +26,7 @@ from .spec import ModelSource as ModelSource
 from .spec import gripper_facts as gripper_facts
 
 if TYPE_CHECKING:
+    from .display import GripperDisplay as GripperDisplay
     from .display import display_meshes as display_meshes
     from .pybullet_model import GRIPPER_LATERAL_FRICTION as GRIPPER_LATERAL_FRICTION
     from .pybullet_model import GripperModel as GripperModel
@@ -39,6 +40,7 @@ if TYPE_CHECKING:
     from .urdf_models import gripper_cache_dir as gripper_cache_dir
 
 _WHERE = {
+    "GripperDisplay": "display",
     "display_meshes": "display",
     "GRIPPER_LATERAL_FRICTION": "pybullet_model",
     "GripperModel": "pybullet_model",

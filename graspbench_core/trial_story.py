@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from graspbench_core.tolerances import tol
-from graspbench_core.trial import TrialFrame
+from .tolerances import tol
+from .trial import TrialFrame
 
 __all__ = [
     "PhaseMotion",
@@ -148,14 +148,18 @@ def story_reason(story: TrialStory, outcome: str) -> str:
     n = story.fingers_at_end
     touch = story.first_touch
     if outcome == "no_contact":
+        pushed = math.isfinite(moved_mm) and moved_mm > tol.pushed_away_m * 1e3
+        turned = f" and turned {close.turned_deg:.0f} deg" if close is not None else ""
+        held = f"{_fingers(n)} hold it after the close (two needed)"
+        if touch is None and pushed:  # touched between two recorded frames
+            return f"pushed away: the object moved {moved_mm:.0f} mm{turned} while closing; {held}"
         if touch is None:
             return "nothing touched the object: the fingers closed on air"
         part, t_s, _ = touch
-        if math.isfinite(moved_mm) and moved_mm > tol.pushed_away_m * 1e3:
-            turned = f" and turned {close.turned_deg:.0f} deg" if close is not None else ""
+        if pushed:
             return (
                 f"pushed away: {part} touched at {t_s:.2f} s, the object moved {moved_mm:.0f} "
-                f"mm{turned} while closing; {_fingers(n)} hold it after the close (two needed)"
+                f"mm{turned} while closing; {held}"
             )
         return (
             f"touched, not grasped: {part} touched at {t_s:.2f} s; {_fingers(n)} on the object "
