@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 
-.PHONY: setup demo test lint format browser-deps bench clean
+.PHONY: setup demo test check lint format browser-deps bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -30,8 +30,16 @@ format: setup
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
+# The whole suite on both cores (the real-browser tests in one worker group), slowest listed,
+# its wall time printed at the end.
 test: setup browser-deps lint
-	$(BIN)/python -m pytest -q
+	@start=$$(date +%s); \
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --durations=20; rc=$$?; \
+	echo "whole suite: $$(( $$(date +%s) - start )) s"; exit $$rc
+
+# The fast tier, for the working loop: everything but real browsers and slow tests.
+check: setup lint
+	$(BIN)/python -m pytest -q -n 2 -m "not browser and not slow" --durations=10
 
 bench: setup
 	for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

@@ -185,14 +185,28 @@ def test_missing_model_mesh_is_reported(tmp_path: Path, ycbv_dir: Path) -> None:
 def test_overlay_distance_colouring_is_the_surface_distance() -> None:
     import trimesh
 
-    from app.overlay import distance_coloured, surface_distance_m
+    from app.overlay import (
+        colour_scale_mm,
+        distance_coloured,
+        overlay_summary,
+        surface_distance_m,
+        surface_distances_mm,
+    )
 
     gt = trimesh.creation.icosphere(subdivisions=4, radius=0.05)
     recon = trimesh.creation.icosphere(subdivisions=3, radius=0.052)
     d = surface_distance_m(recon.vertices, gt)
     np.testing.assert_allclose(d, 0.002, atol=3e-4)  # 2 mm, within the sample spacing
-    coloured, text = distance_coloured(recon, gt, scale_mm=4.0)
+    coloured = distance_coloured(recon, d * 1e3, 4.0)
     c = np.asarray(coloured.visual.vertex_colors)
     assert len(c) == len(recon.vertices)
     np.testing.assert_allclose(c[:, 0], 255 * 0.5, atol=255 * 0.08)  # halfway to red
-    assert "median 2.0" in text
+    area = surface_distances_mm(recon, gt)  # over the surface: 2 mm everywhere too
+    np.testing.assert_allclose(area, 2.0, atol=0.35)
+    auto = colour_scale_mm(area)  # the 95th percentile: a sphere 2 mm off is red at ~2 mm
+    assert 1.7 < auto < 2.4 and colour_scale_mm(area, 5.0) == 5.0
+    text = overlay_summary(area, auto, auto=True)
+    import re
+
+    median = float(re.search(r"median (\d+\.\d+) mm", text)[1])
+    assert median == pytest.approx(2.0, abs=0.2) and "95th percentile" in text

@@ -12,6 +12,8 @@ from graspbench_core.executors import run_tasks
 
 from .executor_tasks import pid_of_worker, record_spawned_workers, square_or_fail
 
+pytestmark = pytest.mark.slow  # worker processes and local Ray: not in the fast tier
+
 ITEMS = [0, 1, 2, 3, 4, 6, 7]
 
 

@@ -23,6 +23,8 @@ from graspbench_core.store import ResultsStore
 
 from .conftest import experiment_toml
 
+pytestmark = pytest.mark.slow  # a Ray cluster of three nodes: not in the fast tier
+
 KEYS = ["task_id", "stage", "grasp_id"]
 VOLATILE = ["wall_time_s"]
 

@@ -78,6 +78,7 @@ def test_rerun_is_a_no_op(serial_store: Path, shared_data: Path) -> None:
     pd.testing.assert_frame_equal(_rows(serial_store), before)
 
 
+@pytest.mark.slow  # worker processes and local Ray
 def test_process_and_ray_executors_give_identical_stores(
     serial_store: Path, tmp_path: Path, shared_data: Path
 ) -> None:
@@ -114,6 +115,7 @@ def test_changed_seed_refuses_to_mix(serial_store: Path, tmp_path: Path, shared_
         run_experiment(load_config(other), executor="serial")
 
 
+@pytest.mark.slow  # a killed multi-process run
 def test_sigkill_midway_then_resume_gives_the_same_rows(
     serial_store: Path, tmp_path: Path, shared_data: Path
 ) -> None:

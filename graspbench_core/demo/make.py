@@ -115,7 +115,13 @@ def make_demo(
         if root.exists():
             _swap_in(tmp, root)
         else:
-            os.replace(tmp, root)
+            try:
+                os.replace(tmp, root)
+            except OSError:  # another process finished the same dataset first: use it
+                if not holds_demo(root, options):
+                    raise
+                shutil.rmtree(tmp, ignore_errors=True)
+                return DemoDataset(root, root / CONFIG_FILE, True, time.perf_counter() - t0)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
