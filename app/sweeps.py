@@ -167,6 +167,7 @@ def sweep_figure(sweep: ToleranceSweep) -> go.Figure:
         margin={"t": 45, "l": 80, "r": 10, "b": 45},
         xaxis_title=f"{'rotation' if rotation else 'translation'} error ({unit})",
         xaxis_tickformat=".1f",
+        xaxis_range=[-0.03 * float(x.max() or 1.0), 1.05 * float(x.max() or 1.0)],
         yaxis={"categoryorder": "array", "categoryarray": order},
         showlegend=False,
     )

@@ -759,3 +759,104 @@ def test_a_tab_closing_mid_evaluation_logs_one_info_line(demo_server, demo_data,
     log = SERVER_LOG[start:]
     assert any("INFO" in x and "nobody follows it any more" in x for x in log), log[-20:]
     assert not any("Traceback" in x or "ERROR" in x for x in log), log[-40:]
+
+
+_PROJECT = """(name) => {
+    const o = window.__viserMutable.nodeRefFromName[name];
+    if (!o) return null;
+    const cam = window.__viserMutable.camera;
+    const v = o.getWorldPosition(o.position.clone());
+    v.project(cam);
+    return [v.x, v.y, v.z];
+}"""
+
+_PROJECT_CHILD = """([parent, child]) => {
+    const o = window.__viserMutable.nodeRefFromName[parent];
+    const d = window.__viserMutable.nodePoseData[child];
+    if (!o || !d) return null;
+    const v = o.position.clone().set(d.position[0], d.position[1], d.position[2]);
+    o.localToWorld(v);
+    v.project(window.__viserMutable.camera);
+    return [v.x, v.y, v.z];
+}"""
+
+_OPACITIES = """(prefix) => {
+    const out = [];
+    for (const [name, o] of Object.entries(window.__viserMutable.nodeRefFromName)) {
+        if (!name.startsWith(prefix) || !o) continue;
+        o.traverse(c => {
+            if (c.material) out.push([name, c.material.transparent ? c.material.opacity : 1]);
+        });
+    }
+    return out;
+}"""
+
+
+def test_the_first_view_shows_the_grasp_at_a_glance(demo_server, browser, tmp_path):
+    """At 1400x900 and 1024x700, without scrolling or moving the camera: Run trial, the outcome
+    and the legend on screen; the 3D view keeps at least 60 % of the width; the object and the
+    gripper inside the camera's frustum and the other objects faded (translucent: they cannot
+    hide the grasp); the world axes off; the GT and EST labels apart."""
+    for w, h in VIEWPORTS:
+        page = browser.new_page()
+        page.set_viewport_size({"width": w, "height": h})
+        try:
+            page.goto(demo_server)
+            page.get_by_role("button", name="Run trial").wait_for(timeout=60_000)
+            page.get_by_text("First view:", exact=False).first.wait_for(timeout=240_000)
+            _wait(lambda page=page: _node(page, "/gripper_est", "o.visible"), 60, "gripper")
+            for what in (
+                page.get_by_role("button", name="Run trial"),
+                page.locator("[data-outcome]").first,
+                page.locator('[data-legend="compact"]').first,
+            ):
+                box = what.bounding_box()
+                assert box is not None and what.is_visible()
+                assert box["y"] >= 0 and box["y"] + box["height"] <= h, (w, h, box)
+            panel = page.get_by_role("tab", name="Grasp").bounding_box()
+            assert panel["x"] >= 0.6 * w, f"3D view {panel['x']:.0f} of {w} px wide"
+            time.sleep(1.5)  # the framing's camera move is applied
+            for name in ("/object_gt", "/gripper_est"):
+                x, y, z = page.evaluate(_PROJECT, name)
+                assert abs(x) < 1 and abs(y) < 1 and -1 < z < 1, (name, x, y, z)
+                # and left of the panel: in the part of the canvas one sees
+                assert (x + 1) / 2 * w < panel["x"], (name, x)
+            faded = page.evaluate(_OPACITIES, "/context/")
+            assert faded and all(op < 0.5 for _, op in faded), faded
+            assert _node(page, "/world_axes", "o.visible") is False
+            gt = page.evaluate(_PROJECT_CHILD, ["/object_gt", "/object_gt/label"])
+            est = page.evaluate(_PROJECT_CHILD, ["/object_est", "/object_est/label"])
+            a, b = (np.array(p[:2]) * [w / 2, h / 2] for p in (gt, est))
+            assert np.linalg.norm(a - b) > 60, (a, b)  # labels do not sit on each other
+            _shoot(page, tmp_path / f"glance-{w}x{h}.png")
+        finally:
+            page.close()
+
+
+def test_what_if_mode_and_the_tolerance_sweep_curve(demo_server, demo_data, browser, tmp_path):
+    """The sliders start at the estimate's error; moving one turns what-if mode on and leaves
+    the Estimator dropdown alone; the tolerance sweep draws outcome against error."""
+    page = _open(browser, demo_server)
+    try:
+        estimator = page.get_by_role("combobox", name="Estimator").input_value()
+        _folder(page, "What-if pose error")
+        tx = _input_for(page, "tx (mm)")
+        _wait(lambda: float(tx.input_value() or 0) != 0.0, 30, "sliders at the estimate's error")
+        page.get_by_role("button", name="Tolerance sweep").click()
+        status = page.get_by_text(re.compile(r"(holds up to|holds over|fails even)")).first
+        status.wait_for(timeout=120_000)
+        plots = page.locator(".js-plotly-plot")
+        _wait(lambda: plots.count() >= 1, 60, "the sweep's plot")
+        assert "Tolerance along" in plots.first.inner_text()
+        _set_number(page, "tx (mm)", float(tx.input_value()) + 5.0)
+        mode = page.get_by_role("checkbox", name="What-if mode")
+        _wait(mode.is_checked, 30, "what-if mode on")
+        _tab(page, "Grasp")
+        page.get_by_text("What-if mode", exact=False).first.wait_for(timeout=10_000)
+        assert page.get_by_role("combobox", name="Estimator").input_value() == estimator
+        _tab(page, "Details")
+        page.get_by_role("button", name="Reset to the estimate").click()
+        _wait(lambda: not mode.is_checked(), 30, "what-if mode off")
+        _both_sizes(page, tmp_path, "sweep")
+    finally:
+        page.close()
