@@ -45,7 +45,8 @@ from .panels import (
 )
 from .replay import ReplayPlayer, phase_starts
 from .scene import SceneView, frame_grasp, look_from, outcome_rgb
-from .state import GraspOutcomes, Resolved, Selection, filter_grasps, resolve, store_condition
+from .selection_model import SelectionModel, outcome_key
+from .state import GraspOutcomes, Resolved, Selection, filter_grasps, resolve
 from .trial_pool import TrialPool
 
 __all__ = ["ClientSession", "SessionOptions"]
@@ -110,10 +111,8 @@ class ClientSession:
         self.options = options or SessionOptions()
         self._lock = threading.RLock()
         self._closed = False
-        self.outcomes: dict[tuple[object, ...], GraspOutcomes] = {}
-        self._outcomes_version: dict[tuple[object, ...], int] = {}
-        self._clicked: dict[tuple[object, ...], dict[tuple[str, int], str]] = {}
-        """This page's Run trial outcomes per selection key: ``(execute_at, grasp) -> outcome``."""
+        self.model = SelectionModel(data)
+        """What the page knows of its selections (known rows, outcomes, S_est; no GUI)."""
         self.live = LiveRows()
         self.trial: _TrialRecord | None = None
         self.trial_history: list[tuple[Resolved, str]] = []
@@ -396,7 +395,7 @@ class ClientSession:
     @staticmethod
     def _trial_key(r: Resolved) -> tuple[object, ...]:
         """What a trial's outcome depends on: the selection without its filter."""
-        return (*ClientSession._outcome_key(r), r.selection.grasp, r.selection.execute_at)
+        return (*outcome_key(r), r.selection.grasp, r.selection.execute_at)
 
     def _mark_stale_trial(self) -> None:
         """A shown trial of another grasp or pose is marked as the previous one's (its replay
@@ -426,71 +425,8 @@ class ClientSession:
         return self._gripper_display
 
     def outcomes_for(self, r: Resolved) -> GraspOutcomes:
-        """Known outcomes of the current candidate set: the store's rows (or, without a store,
-        the shared results cache's, which every tab's evaluations fill), then this page's own
-        Run trial clicks on top."""
-        key = self._outcome_key(r)
-        version = self.data.rows_version
-        if key not in self.outcomes or self._outcomes_version.get(key) != version:
-            o = self._store_outcomes(r)
-            for (where, grasp), outcome in self._clicked.get(key, {}).items():
-                (o.est if where == "est" else o.gt)[grasp] = outcome
-            self.outcomes[key] = o
-            self._outcomes_version[key] = version
-        return self.outcomes[key]
-
-    @staticmethod
-    def _outcome_key(r: Resolved) -> tuple[object, ...]:
-        s = r.selection
-        est = (
-            (s.estimator, "what-if", s.what_if_t_mm, s.what_if_r_deg)
-            if s.is_what_if
-            else (s.estimator,)
-        )
-        return (s.image, s.inst, s.gripper, s.condition, *est)
-
-    def _instance_rows(self, r: Resolved) -> pd.DataFrame | None:
-        """The known rows (store or shared cache) of ``r``'s instance, gripper, estimator and
-        condition (gt and est stages), None when there are none."""
-        df = self.data.known_rows()
-        if df is None or r.instance is None or r.selection.is_what_if:
-            return None
-        inst, s = r.instance, r.selection
-        try:
-            sub = df[
-                (df["scene_id"] == inst.scene_id)
-                & (df["im_id"] == inst.im_id)
-                & (df["inst"] == inst.inst)
-                & (df["gripper"] == s.gripper)
-                & (df["condition"] == store_condition(s.condition))
-                & (df["estimator"] == s.estimator)
-                & (df["mesh_source"] == r.plan_mesh)
-                & (df["est_mesh"] == r.est_mesh)
-            ]
-        except KeyError:
-            return None
-        return sub if len(sub) else None
-
-    def _store_outcomes(self, r: Resolved) -> GraspOutcomes:
-        out = GraspOutcomes()
-        df = self.data.known_rows()
-        sub = self._instance_rows(r)
-        if sub is not None:
-            for stage, target in (("gt", out.gt), ("est", out.est)):
-                part = sub[sub["stage"] == stage]
-                ids, outs = part["grasp_id"].astype(int), part["outcome"].astype(str)
-                target.update(dict(zip(ids, outs, strict=True)))
-        if df is None or r.instance is None:
-            return out
-        lib = df[
-            (df["stage"] == "library")
-            & (df["mesh_source"] == r.plan_mesh)
-            & (df["gripper"] == r.selection.gripper)
-            & (df["obj_id"] == r.instance.obj_id)
-        ]
-        ids, outs = lib["grasp_id"].astype(int), lib["outcome"].astype(str)
-        out.library.update(dict(zip(ids, outs, strict=True)))
-        return out
+        """Known outcomes of ``r``'s candidate set (:meth:`SelectionModel.outcomes_for`)."""
+        return self.model.outcomes_for(r)
 
     def _update_panels(self, r: Resolved) -> None:
         s = r.selection
@@ -512,7 +448,12 @@ class ClientSession:
             self.resolved = r
         text = "no candidates"
         if n and not len(ids):
-            text = f"**no grasp passes the filter**: {self._empty_filter_hint(r, outcomes)}"
+            ev = self._following
+            computing = None
+            if ev is not None and ev.running and ev.key == evaluation_key(r):
+                computing = "" if ev.progress is None else ev.progress.text()
+            hint = self.model.empty_filter_hint(r, outcomes, computing=computing)
+            text = f"**no grasp passes the filter**: {hint}"
         elif n:
             w = r.width_m or 0.0
             gt_o = outcomes.gt.get(s.grasp, "–")
@@ -542,61 +483,11 @@ class ClientSession:
         elif s.estimator == WHAT_IF:
             note = "what-if: GT pose plus the sliders' error"
         self.info.show_errors(
-            r.errors, s_est=self._s_est(r), s_est_robust=self._s_est(r, robust=True), note=note
+            r.errors,
+            s_est=self.model.s_est(r),
+            s_est_robust=self.model.s_est(r, robust=True),
+            note=note,
         )
-
-    def _empty_filter_hint(self, r: Resolved, o: GraspOutcomes) -> str:
-        """Why no candidate passes the selection's filter, and what to do."""
-        f = r.selection.grasp_filter
-        where = "estimate" if r.selection.execute_at == "est" else "GT pose"
-        ev = self._following
-        if ev is not None and ev.running and ev.key == evaluation_key(r):
-            where_now = "starting" if ev.progress is None else ev.progress.text()
-            return (
-                f"outcomes are being computed in the background ({where_now}); the list "
-                "fills when they are done"
-            )
-        if r.selection.is_what_if and f not in ("all", "untested"):
-            return (
-                "a what-if pose is not evaluated in the background: pick a grasp with the "
-                "filter `all` and press Run trial"
-            )
-        if not (o.library or o.gt or o.est):
-            return "no outcomes known yet: press **Evaluate all candidates** (Evaluate folder)"
-        lib_ok = sum(v == "success" for v in o.library.values())
-        gt_ok = sum(v == "success" for v in o.gt.values())
-        if f.startswith("gt success"):
-            if o.library and lib_ok == 0:
-                return (
-                    "no candidate holds even at the canonical pose on the planning mesh "
-                    "(S_gen 0): try another gripper"
-                )
-            if gt_ok == 0:
-                return "no grasp holds at the GT pose (G_gt is empty): try another gripper"
-            if f == "gt success -> est fail":
-                return (
-                    f"all {gt_ok} grasps that hold at the GT pose also hold at the estimate (its "
-                    "error is harmless here): try an estimate with a larger error (Charts: worst "
-                    "cases) or the what-if sliders"
-                )
-            return f"all {gt_ok} grasps that hold at the GT pose fail at the estimate"
-        if f == "untested":
-            return f"every candidate has an outcome at the {where}"
-        if f == "gt fail":
-            return "every tested grasp holds at the GT pose"
-        tested = len(o.est if r.selection.execute_at == "est" else o.gt)
-        return f"no candidate ended as `{f}` at the {where} ({tested} tested there)"
-
-    def _s_est(self, r: Resolved, *, robust: bool = False) -> float | None:
-        """S_est of ``r`` from the known rows, by the store's own definition
-        (:func:`graspbench_core.metrics.s_est_table`; ``robust``: on the knife-edge-checked
-        library grasps only); None when not known (yet) or undefined. This page's Run trial
-        clicks never enter it."""
-        sub = self._instance_rows(r)
-        if sub is None:
-            return None
-        value = metrics.s_est_table(sub, robust_only=robust)["s_est"]
-        return float(value.iloc[0]) if len(value) and np.isfinite(value.iloc[0]) else None
 
     def _update_scene(self, r: Resolved, display: GripperDisplay | None, *, first: bool) -> None:
         inst = r.instance
@@ -811,7 +702,7 @@ class ClientSession:
             return  # a superseded trial that ended before it saw its cancel shows nothing
         out = job.outcome
         assert out is not None
-        stored = self._stored_outcome(r)
+        stored = self.model.stored_outcome(r)
         picked = job.picked_s or job.started_s
         first = (job.first_frame_s - picked) * 1e3 if job.first_frame_s else float("nan")
         waited = picked - job.started_s
@@ -839,20 +730,12 @@ class ClientSession:
             part, point_w, depth_m = story.penetration
             self.view.set_penetration(point_w, f"{part}: {depth_m * 1e3:.1f} mm deep")
         with self._lock:
-            o = self.outcomes_for(r)
-            target = o.est if r.selection.execute_at == "est" else o.gt
-            target[r.selection.grasp] = out.outcome
-            clicks = self._clicked.setdefault(self._outcome_key(r), {})
-            clicks[(r.selection.execute_at, r.selection.grasp)] = out.outcome
+            self.model.record_click(r, out.outcome)
             self.trial_history.append((r, out.outcome))
             if r is self.resolved:
                 self._update_candidates(r)
                 self._update_panels(r)
             self._update_plots()
-
-    def _stored_outcome(self, r: Resolved) -> str | None:
-        base = self._store_outcomes(r)
-        return base.at(r.selection.grasp, r.selection.execute_at)
 
     def _show_frame(self, frame: TrialFrame, index: int, n: int) -> None:
         if self._closed:
@@ -984,7 +867,7 @@ class ClientSession:
             self._following = None
             self.eval_panel.set_running(False)
             self.eval_panel.clear()  # the old selection's progress is not this one's
-        if evaluable and self._instance_rows(r) is None:
+        if evaluable and self.model.instance_rows(r) is None:
             self._follow_evaluation(r)
 
     def _follow_evaluation(self, r: Resolved) -> Evaluation:
@@ -1016,19 +899,10 @@ class ClientSession:
                 if ev.error != "cancelled":
                     self.eval_panel.set_status(f"error: {ev.error}")
                 return
-            key = self._outcome_key(ev.resolved)
             if self.data.store_path is None:
-                self.outcomes.pop(key, None)  # rebuilt from the shared cache (+ clicks)
+                self.model.forget(ev.resolved)  # rebuilt from the shared cache (+ clicks)
             elif ev.outcomes is not None:  # a store is never written: keep them in the page
-                o = GraspOutcomes(
-                    library=dict(ev.outcomes.library),
-                    gt=dict(ev.outcomes.gt),
-                    est=dict(ev.outcomes.est),
-                )
-                for (where, grasp), outcome in self._clicked.get(key, {}).items():
-                    (o.est if where == "est" else o.gt)[grasp] = outcome
-                self.outcomes[key] = o
-                self._outcomes_version[key] = self.data.rows_version
+                self.model.keep(ev.resolved, ev.outcomes)
             self.live.extend(ev.rows)
             current = evaluation_key(self.resolved) == ev.key
             if current:
@@ -1036,8 +910,8 @@ class ClientSession:
                 self._update_candidates(self.resolved)
             self._update_plots()
         s_gen = metrics.s_gen_table(ev.rows)["s_gen"]  # the store's definitions
-        s_est = self._s_est(ev.resolved)
-        s_rob = self._s_est(ev.resolved, robust=True)
+        s_est = self.model.s_est(ev.resolved)
+        s_rob = self.model.s_est(ev.resolved, robust=True)
         if current:
             self.eval_panel.set_status(
                 f"done: {ev.trials} trials simulated, {len(ev.rows)} rows · S_gen "
@@ -1079,7 +953,7 @@ class ClientSession:
             return
         with self._lock:
             r = self.resolved
-            self.outcomes.pop(self._outcome_key(r), None)  # rebuilt from the known rows
+            self.model.forget(r)  # rebuilt from the known rows
             self._update_panels(r)
             self._update_candidates(r)
             self._update_plots()

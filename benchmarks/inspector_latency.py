@@ -1,7 +1,9 @@
 """Inspector latency: Run trial → first streamed frame / outcome label, with 1 and 5 clients;
 `graspbench demo` start → ready with the dataset cached; and time to the first filled filter
 (a new page shows grasps that hold at the GT pose and fail at the estimate), with an empty
-results cache (the first-view scout evaluates in the background) and with a warm one.
+results cache (the first-view scout evaluates in the background) and with a warm one; time to
+full charts on the demo (the demo experiment's gt->gt results run in the background at the first
+start, cold; read back at the next, warm).
 
 Clients are real websocket connections speaking viser's protocol (``viser-v1.1.1``), so the
 server builds a full session (scene, panels) for each; the "click" is the server-side call the
@@ -240,6 +242,35 @@ def run_clients(
     return out
 
 
+def time_to_full_charts(root: Path, cache: Path) -> tuple[float, int, int]:
+    """Seconds from the demo server's start until its background results are complete (the
+    charts full for every gt->gt selection), with the per-user cache at ``cache``; the
+    instances with an S_est per gripper then, and the tasks stored."""
+    import os
+
+    from app.demo_results import DemoResults
+    from graspbench_core.metrics import s_est_table
+
+    old = os.environ.get("GRASPBENCH_CACHE")
+    os.environ["GRASPBENCH_CACHE"] = str(cache)
+    try:
+        data = demo_inspector_data(root)
+        t0 = time.perf_counter()
+        bg = DemoResults(data.experiment, workers=2, on_rows=data.rows_changed)
+        data.add_row_source(bg.rows)
+        bg.start().join()
+        elapsed = time.perf_counter() - t0
+        rows = data.known_rows()
+        table = s_est_table(rows) if rows is not None else None
+        n = 0 if table is None else int(table["s_est"].notna().sum())
+        return elapsed, n, bg.tasks_total
+    finally:
+        if old is None:
+            os.environ.pop("GRASPBENCH_CACHE", None)
+        else:
+            os.environ["GRASPBENCH_CACHE"] = old
+
+
 def main() -> None:
     """Inspector latency benchmark."""
     import logging
@@ -301,6 +332,13 @@ def main() -> None:
             print(
                 f"first filled filter ({label}): {total:.1f} s after the server started, "
                 f"{page:.1f} s after the page connected: {shown}"
+            )
+    with tempfile.TemporaryDirectory(prefix="graspbench-charts-") as tmp:
+        for label in ("cold: nothing computed", "warm: the first start's results kept"):
+            elapsed, n, tasks = time_to_full_charts(root, Path(tmp))
+            print(
+                f"demo charts full ({label}): {elapsed:.1f} s ({tasks} tasks, {n} "
+                "(instance, estimator, gripper) points with an S_est)"
             )
     if "on_frame" in inspect.signature(run_trial).parameters:
         print("streaming: frames reach the page while the trial runs (run_trial on_frame)")

@@ -379,8 +379,8 @@ def test_runner_and_inspector_give_the_same_outcomes(tmp_path, pool, ycbv_dir, g
         s.evaluate_all(wait=True)
         live = s.live.frame()
         live = live[live["obj_id"] == 2]  # not the opening selection's background evaluation
-        shown = s._s_est(s.resolved)  # the S_est the page shows for the selection
-        shown_robust = s._s_est(s.resolved, robust=True)
+        shown = s.model.s_est(s.resolved)  # the S_est the page shows for the selection
+        shown_robust = s.model.s_est(s.resolved, robust=True)
         assert "S_est, robust grasps" in s.info.errors.content
     finally:
         s.close()
@@ -459,7 +459,7 @@ def test_serve_config_without_a_store_is_the_runners_experiment(
         assert "seed 5" in s.info.summary.content
         s.evaluate_all(wait=True)
         live = s.live.frame()
-        shown = s._s_est(s.resolved)
+        shown = s.model.s_est(s.resolved)
     finally:
         s.close()
         s.client.server.stop()
@@ -931,7 +931,7 @@ def test_outcomes_fill_in_the_background_and_an_empty_filter_says_why(data, pool
         image = data.images[3]
         s.select(image=image, inst=0, gripper="robotiq_3f", grasp_filter="gt success -> est fail")
         ev = s._following
-        known_before = s._instance_rows(s.resolved) is not None
+        known_before = s.model.instance_rows(s.resolved) is not None
         if not known_before:
             assert ev is not None  # started by the selection, no click
             if ev.running and not len(s.select_panel.grasp_ids):

@@ -210,3 +210,46 @@ def test_overlay_distance_colouring_is_the_surface_distance() -> None:
 
     median = float(re.search(r"median (\d+\.\d+) mm", text)[1])
     assert median == pytest.approx(2.0, abs=0.2) and "95th percentile" in text
+
+
+def test_the_selection_model_reads_the_store_without_a_gui(tmp_path) -> None:
+    """SelectionModel on a real store: the selected instance's S_est is the store's, its
+    outcomes are the store's rows, a click stays in the page and never enters S_est, and an
+    empty filter says why."""
+    from app.data import InspectorData
+    from app.selection_model import SelectionModel
+    from app.state import Selection, resolve
+    from graspbench_core.config import load_config
+    from graspbench_core.metrics import s_est_table
+    from graspbench_core.runner import run_experiment
+    from graspbench_core.store import ResultsStore
+
+    from .conftest import experiment_toml
+
+    path = experiment_toml(tmp_path / "e.toml", store=tmp_path / "store", objects=(6,))
+    cfg = load_config(path)
+    run_experiment(cfg, executor="serial")
+    rows = ResultsStore.open(cfg.store, read_only=True).read(categorical=False)
+    d = InspectorData.from_config(cfg, store=cfg.store)
+    table = s_est_table(rows)
+    known = table[np.isfinite(table["s_est"].astype(float))].iloc[0]
+    image = (int(known.scene_id), int(known.im_id))
+    inst = next(k for k, i in enumerate(d.image_instances(*image)) if i.inst == int(known.inst))
+    r = resolve(d, Selection(image=image, inst=inst, gripper="franka", estimator="gdrnppso"))
+    model = SelectionModel(d)
+    assert model.s_est(r) == pytest.approx(float(known.s_est))
+    o = model.outcomes_for(r)
+    est = rows[
+        (rows["stage"] == "est") & (rows["task_id"] == model.instance_rows(r)["task_id"].iloc[0])
+    ]
+    assert o.est == dict(zip(est["grasp_id"].astype(int), est["outcome"].astype(str), strict=True))
+    grasp = next(iter(o.est))
+    flipped = "collision" if o.est[grasp] != "collision" else "success"
+    r2 = resolve(d, r.selection.with_(grasp=grasp))
+    model.record_click(r2, flipped)
+    assert model.outcomes_for(r2).est[grasp] == flipped  # the page shows its click
+    assert model.stored_outcome(r2) == est.set_index("grasp_id").loc[grasp, "outcome"]
+    assert model.s_est(r2) == pytest.approx(float(known.s_est))  # never in S_est
+    hint = model.empty_filter_hint(r2, o, computing="step 3 of 4")
+    assert "computed in the background (step 3 of 4)" in hint
+    assert "no outcomes known yet" in model.empty_filter_hint(r2, type(o)())
