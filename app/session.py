@@ -463,6 +463,7 @@ class ClientSession:
                 f"{w * 1e3:.1f} mm · gt: {gt_o} · est: {est_o}"
             )
         sp.show_grasps(ids, s.grasp, n, text)
+        self.trial_panel.show_known(outcomes.gt.get(s.grasp), outcomes.est.get(s.grasp))
         if s.is_what_if:
             self.whatif.set(s.what_if_t_mm, s.what_if_r_deg)
         elif r.estimate_error is not None:  # the sliders start at the estimate's own error

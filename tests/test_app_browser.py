@@ -645,7 +645,13 @@ def test_overlay_turns_gt_translucent_with_a_colour_bar_in_the_view(
         opaque = "(() => { let t = 1; o.traverse(c => { if (c.material && c.material.opacity"
         opaque += " !== undefined) t = Math.min(t, c.material.opacity); }); return t; })()"
         _wait(lambda: (_node(page, "/object_gt", opaque) or 1) < 0.5, what="a translucent GT")
-        page.get_by_text("distance to GT: median", exact=False).first.wait_for(timeout=10_000)
+        page.get_by_text("distance to GT over the surface", exact=False).first.wait_for(
+            timeout=10_000
+        )
+        plots = page.locator(".js-plotly-plot")  # the distances' histogram
+        _wait(lambda: plots.count() >= 1, 60, "the histogram")
+        _choose(page, "Colour range", "fixed 5 mm")
+        page.get_by_text("fixed)", exact=False).first.wait_for(timeout=10_000)
         _both_sizes(page, tmp_path, "overlay")
     finally:
         page.close()
@@ -805,9 +811,13 @@ def test_the_first_view_shows_the_grasp_at_a_glance(demo_server, browser, tmp_pa
             page.get_by_role("button", name="Run trial").wait_for(timeout=60_000)
             page.get_by_text("First view:", exact=False).first.wait_for(timeout=240_000)
             _wait(lambda page=page: _node(page, "/gripper_est", "o.visible"), 60, "gripper")
+            known = page.locator('[data-known-gt="success"]').first
+            known.wait_for(timeout=60_000)  # the grasp holds at GT and fails at the estimate
+            assert known.get_attribute("data-known-est") not in ("", "success")
             for what in (
                 page.get_by_role("button", name="Run trial"),
                 page.locator("[data-outcome]").first,
+                known,
                 page.locator('[data-legend="compact"]').first,
             ):
                 box = what.bounding_box()

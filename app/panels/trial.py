@@ -88,6 +88,8 @@ class TrialPanel:
         with gui.add_folder("Trial"):
             self.run_button = gui.add_button("Run trial", hint="simulate the selected grasp")
             self.outcome = gui.add_html(outcome_html(None))
+            self.known = gui.add_html("")
+            """What the experiment's rows say of the selected grasp (before any click)."""
             self.phase = gui.add_html('<div data-phase="">Phase: –</div>')
             self.progress = gui.add_progress_bar(0.0, animated=False)
             self.story = gui.add_markdown("")
@@ -165,6 +167,33 @@ class TrialPanel:
         self.timeline.disabled = True
         self.play_button.disabled = True
         self._set_marks([], 0, 0)
+
+    def show_known(self, gt: str | None, est: str | None) -> None:
+        """The selected grasp's outcomes in the known rows: at the GT pose and at the estimate
+        (``data-known-gt`` / ``data-known-est``), or nothing when unknown."""
+        if gt is None and est is None:
+            self.known.content = ""
+            return
+
+        def word(o: str | None, where: str) -> str:
+            if o is None:
+                return f"not run {where}"
+            color = OUTCOME_COLORS.get(o, "#000000")
+            verb = "holds" if o == "success" else "ends as"
+            shown = "" if o == "success" else f' <b style="color:{color}">{html.escape(o)}</b>'
+            return f"{verb}{shown} {where}"
+
+        hint = (
+            " Press Run trial to watch why."
+            if gt == "success" and est not in (None, "success")
+            else ""
+        )
+        self.known.content = (
+            f'<div data-known-gt="{html.escape(gt or "")}" '
+            f'data-known-est="{html.escape(est or "")}" style="font-size:0.85em">'
+            "In the experiment's rows this grasp "
+            f"{word(gt, 'at the GT pose')} and {word(est, 'at the estimate')}.{hint}</div>"
+        )
 
     def show_queued(self, ahead: int) -> None:
         """The click waits for a worker: how many trials go first."""
