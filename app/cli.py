@@ -117,9 +117,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _serve(data_kwargs: dict, args: argparse.Namespace, *, title: str) -> int:
-    from .data import InspectorData
-    from .server import InspectorServer
-    from .session import SessionOptions
+    from app.model.data import InspectorData
+    from app.view.server import InspectorServer
+    from app.view.session import SessionOptions
 
     t0 = time.perf_counter()
     logging.getLogger("app").setLevel(logging.INFO)
@@ -142,7 +142,7 @@ def _serve(data_kwargs: dict, args: argparse.Namespace, *, title: str) -> int:
     server.prewarm()
     background = None
     if data_kwargs.get("demo_results") and data.experiment is not None:
-        from .demo_results import DemoResults
+        from app.model.demo_results import DemoResults
 
         background = DemoResults(data.experiment, workers=2, on_rows=data.rows_changed)
         data.add_row_source(background.rows)
@@ -216,7 +216,7 @@ def demo_experiment(root: Path):
 
 def demo_inspector_data(root: Path):
     """The :class:`~app.data.InspectorData` `graspbench demo` serves for a demo folder."""
-    from .data import InspectorData
+    from app.model.data import InspectorData
 
     return InspectorData.from_config(demo_experiment(root))
 

@@ -30,8 +30,8 @@ import viser
 from websockets.sync.client import connect
 
 from app.cli import demo_inspector_data
-from app.server import InspectorServer
-from app.session import ClientSession, SessionOptions
+from app.view.server import InspectorServer
+from app.view.session import ClientSession, SessionOptions
 from graspbench_core.demo.make import make_demo
 
 N_RUNS = 6
@@ -167,7 +167,7 @@ unfiltered candidates of the narrow grippers all collide on the demo's first obj
 def simulating_grasps(server: InspectorServer, limit: int = 20) -> tuple[str, list[int]]:
     """A gripper and grasps of the first image's first instance whose trial gets past the
     approach (simulated time > 0)."""
-    from app.state import Selection, resolve
+    from app.model.state import Selection, resolve
     from graspbench_core.trial import run_trial
 
     d = server.data
@@ -248,7 +248,7 @@ def time_to_full_charts(root: Path, cache: Path) -> tuple[float, int, int]:
     instances with an S_est per gripper then, and the tasks stored."""
     import os
 
-    from app.demo_results import DemoResults
+    from app.model.demo_results import DemoResults
     from graspbench_core.metrics import s_est_table
 
     old = os.environ.get("GRASPBENCH_CACHE")

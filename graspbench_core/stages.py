@@ -3,7 +3,7 @@
 Every caller runs the stages through these two functions with its own way of executing a plan
 (an ``execute`` callable: a list of :class:`~graspbench_core.protocol.TrialSpec` in, one trial
 result per spec out, in order): the batch runner's workers (:func:`run_trials` in the worker
-process), the inspector's trial pool (``app/live.py``), and the convenience functions
+process), the inspector's trial pool (``app/model/live.py``), and the convenience functions
 :func:`build_library` / :func:`evaluate_instance` below (serial, in this process).
 
 - :func:`library_stage` runs candidates at the canonical pose (object frame = world, gravity

@@ -118,7 +118,7 @@ def browser(tmp_path_factory):
 
 
 def _default_selection(data, **changes):
-    from app.state import Selection
+    from app.model.state import Selection
 
     est = data.estimators[0]
     sel = Selection(
@@ -132,7 +132,7 @@ def _default_selection(data, **changes):
 
 def _direct(data, sel):
     """The trial function called directly on what the page runs for ``sel``."""
-    from app.state import resolve
+    from app.model.state import resolve
     from graspbench_core.trial import run_trial
 
     r = resolve(data, sel)
@@ -227,7 +227,7 @@ def _wait_outcome(page, timeout_s: float = 30.0) -> str:
 def _go_default(page, data, gripper: str = GRIPPER) -> None:
     """Put the page on the first image's first instance with ``gripper`` (pages open on the
     first view worth looking at, which may be elsewhere)."""
-    from app.panels.selection import image_label, instance_label
+    from app.view.panels.selection import image_label, instance_label
 
     image = data.images[0]
     _choose(page, "Grasp filter", "all")  # first: a filter moves the grasp into it
@@ -424,7 +424,7 @@ def _context_nodes(page) -> list[str]:
 def test_scene_graph_holds_every_instance_once_after_switches(demo_server, demo_data, browser):
     """Issue 14 item 1, in the page: after switching instances, the browser's scene graph has
     one grey context node per other instance of the image (none twice, none missing)."""
-    from app.panels.selection import instance_label
+    from app.view.panels.selection import instance_label
 
     image = demo_data.images[0]
     insts = demo_data.image_instances(*image)
@@ -736,7 +736,7 @@ def test_export_downloads_a_zip_that_plays_from_disk(demo_server, demo_data, bro
 def test_a_tab_closing_mid_evaluation_logs_one_info_line(demo_server, demo_data, browser):
     """Item 8: a page that closes while its selection's outcomes are computed in the
     background stops that evaluation with one info line in the server log, no traceback."""
-    from app.panels.selection import image_label
+    from app.view.panels.selection import image_label
 
     page = _open(browser, demo_server)
     start = len(SERVER_LOG)

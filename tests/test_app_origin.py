@@ -14,8 +14,8 @@ import viser
 import websockets.exceptions
 from websockets.sync.client import connect
 
-from app.data import InspectorData
-from app.server import InspectorServer, OriginPolicy
+from app.model.data import InspectorData
+from app.view.server import InspectorServer, OriginPolicy
 
 from .conftest import POSE_RESULTS
 
@@ -64,7 +64,7 @@ def _open(server: InspectorServer, origin: str | None) -> bytes:
 def test_a_foreign_page_is_refused_and_logged(server, origin: str, caplog) -> None:
     origin = origin.format(port=server.port)
     with (
-        caplog.at_level(logging.WARNING, logger="app.server"),
+        caplog.at_level(logging.WARNING, logger="app.view.server"),
         pytest.raises(websockets.exceptions.InvalidStatus) as err,
     ):
         _open(server, origin)
@@ -83,7 +83,7 @@ def test_a_foreign_page_is_refused_and_logged(server, origin: str, caplog) -> No
 )
 def test_its_own_page_and_allowed_origins_connect(server, origin: str | None, caplog) -> None:
     origin = origin.format(port=server.port) if origin else None
-    with caplog.at_level(logging.WARNING, logger="app.server"):
+    with caplog.at_level(logging.WARNING, logger="app.view.server"):
         first = _open(server, origin)
     assert isinstance(first, bytes) and len(first) > 0
     assert "refused" not in caplog.text

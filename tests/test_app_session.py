@@ -15,11 +15,11 @@ import pandas as pd
 import pytest
 import viser
 
-from app.data import WHAT_IF, InspectorData
-from app.jobs import frames_from_recording
-from app.replay import ReplayPlayer
-from app.session import ClientSession, SessionOptions
-from app.trial_pool import TrialPool
+from app.model.data import WHAT_IF, InspectorData
+from app.view.replay import ReplayPlayer
+from app.view.session import ClientSession, SessionOptions
+from app.workers.jobs import frames_from_recording
+from app.workers.trial_pool import TrialPool
 from graspbench_core import metrics
 from graspbench_core.trial import TrialFrame, TrialSettings, run_trial
 
@@ -700,7 +700,7 @@ def test_view_toggles_styles_and_the_error_line(data, pool) -> None:
     translucent by itself while an overlay is on; a labelled line joins GT and estimate."""
     import trimesh
 
-    from app.scene import GT_TRANSLUCENT_OPACITY, PARTS
+    from app.view.scene import GT_TRANSLUCENT_OPACITY, PARTS
 
     s = _session(data, pool)
     try:
@@ -838,7 +838,7 @@ def test_outcome_panel_explains_with_numbers_and_a_stale_outcome_is_marked(data,
 def test_replay_defaults_to_quarter_speed_steps_phases_and_pauses_on_contact(data, pool) -> None:
     """Issue 14 item 4: 0.25x by default; previous / next phase jump to phase starts; with
     "Pause on first contact" the replay stops at the first frame where the gripper touches."""
-    from app.replay import phase_starts
+    from app.view.replay import phase_starts
 
     s = _session(data, pool)
     try:
@@ -883,7 +883,7 @@ def test_pages_open_on_grasps_that_hold_at_gt_and_fail_at_the_estimate(
     """Issue 14 item 2 on the real slice with GDRNPP and nothing known yet: the scout evaluates
     likely selections in the background; an untouched page moves to what it finds, a page whose
     user chose something stays; a new page opens there; the evaluations stay in the cache."""
-    from app.first_view import first_view_scout, interesting_selection
+    from app.model.first_view import first_view_scout, interesting_selection
 
     monkeypatch.setenv("GRASPBENCH_CACHE", str(tmp_path / "empty-cache"))
     d = InspectorData(ycbv_dir, results=[GDRNPP], grippers_dir=grippers_dir, n_candidates=12)
@@ -960,7 +960,7 @@ def test_charts_answer_from_every_known_row(data, pool) -> None:
     charts show S_est against each of the six errors for every known instance of the gripper,
     the selection ringed; the worst cases are ranked by S_est; bars have axis titles; numbers
     carry 2 decimals."""
-    from app.panels.plots import worst_by_s_est
+    from app.view.panels.plots import worst_by_s_est
 
     s = _session(data, pool, charts=True)
     try:
@@ -1046,7 +1046,7 @@ def test_demo_results_are_the_experiments_gt_rows_and_fill_the_known_rows(
     """The background run of an experiment reduced to gt->gt (real YCB-V, a real
     reconstruction configured beside): its rows are the full run's gt->gt and GT-library rows,
     row for row but wall times; the inspector shows them beside its cache and is told."""
-    from app.demo_results import DemoResults
+    from app.model.demo_results import DemoResults
     from graspbench_core.config import load_config
     from graspbench_core.runner import run_experiment
     from graspbench_core.store import ResultsStore
@@ -1098,8 +1098,8 @@ def test_what_if_is_a_mode_that_starts_at_the_estimate_and_sweeps(data, pool) ->
     turns what-if mode on without touching the Estimator dropdown; Reset returns to the
     estimate; the tolerance sweep runs the grasp at 0-2x that error with the experiment's
     settings (1x: the est trial itself) and refuses a what-if pose."""
-    from app.scene import what_if_T_c2o
-    from app.sweeps import SWEEP_STEPS
+    from app.model.poses import what_if_T_c2o
+    from app.model.sweeps import SWEEP_STEPS
 
     s = _session(data, pool)
     try:
@@ -1145,7 +1145,7 @@ def test_overlay_of_a_real_reconstruction_reads_and_follows_the_condition(tmp_pa
     reconstruction under recon->recon and labelled as another one's under gt->gt."""
     import json
 
-    from app.panels.overlay import CONDITION
+    from app.view.panels.overlay import CONDITION
     from graspbench_core.config import load_config
 
     from .conftest import experiment_toml

@@ -9,9 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.data import WHAT_IF, InspectorData, decimate_for_display, split_estimator_name
-from app.scene import frustum_fov_aspect, grasp_glyph, scene_poses, what_if_T_c2o
-from app.state import FILTERS, GraspOutcomes, Selection, filter_grasps, resolve
+from app.model.data import WHAT_IF, InspectorData, decimate_for_display, split_estimator_name
+from app.model.poses import scene_poses, what_if_T_c2o
+from app.model.state import FILTERS, GraspOutcomes, Selection, filter_grasps, resolve
+from app.view.scene import frustum_fov_aspect, grasp_glyph
 from graspbench_core.tolerances import tol
 from graspbench_core.transforms import euler_xyz_deg_to_matrix, make_transform
 
@@ -185,7 +186,7 @@ def test_missing_model_mesh_is_reported(tmp_path: Path, ycbv_dir: Path) -> None:
 def test_overlay_distance_colouring_is_the_surface_distance() -> None:
     import trimesh
 
-    from app.overlay import (
+    from app.view.overlay import (
         colour_scale_mm,
         distance_coloured,
         overlay_summary,
@@ -216,9 +217,9 @@ def test_the_selection_model_reads_the_store_without_a_gui(tmp_path) -> None:
     """SelectionModel on a real store: the selected instance's S_est is the store's, its
     outcomes are the store's rows, a click stays in the page and never enters S_est, and an
     empty filter says why."""
-    from app.data import InspectorData
-    from app.selection_model import SelectionModel
-    from app.state import Selection, resolve
+    from app.model.data import InspectorData
+    from app.model.selection_model import SelectionModel
+    from app.model.state import Selection, resolve
     from graspbench_core.config import load_config
     from graspbench_core.metrics import s_est_table
     from graspbench_core.runner import run_experiment

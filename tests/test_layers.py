@@ -49,8 +49,20 @@ def test_the_app_builds_no_trial_plans_or_rows_of_its_own():
                 defined.setdefault(str(p.relative_to(ROOT)), []).append(node.name)
     assert defined == {}, "protocol logic belongs in graspbench_core.protocol"
     # ... and the inspector's evaluation runs the core's plans
-    live = _imports(ROOT / "app" / "live.py")
-    assert "graspbench_core.protocol" in live
+    live = _imports(ROOT / "app" / "model" / "live.py")
+    assert "graspbench_core.stages" in live  # the runner's stage sequence, not a copy
+
+
+def test_the_app_is_model_workers_view():
+    """The inspector's layers: the model (no GUI) never imports the view; the workers import
+    neither the model nor the view."""
+    wrong = {}
+    for layer, banned in (("model", ("app.view",)), ("workers", ("app.model", "app.view"))):
+        for p in _modules(f"app/{layer}"):
+            bad = sorted(m for m in _imports(p) if m.startswith(banned))
+            if bad:
+                wrong[str(p.relative_to(ROOT))] = bad
+    assert wrong == {}
 
 
 def test_the_pattern_catches_what_it_should():

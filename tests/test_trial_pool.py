@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.jobs import TrialRequest, frames_from_recording
-from app.trial_pool import TrialPool
+from app.workers.jobs import TrialRequest, frames_from_recording
+from app.workers.trial_pool import TrialPool
 from graspbench_core.grippers import get_gripper
 from graspbench_core.meshes import load_object_mesh
 from graspbench_core.sampling import sample_antipodal_grasps

@@ -29,11 +29,11 @@ SCRIPT = textwrap.dedent(
     for mod in (app, graspbench_core):
         assert "site-packages" in mod.__file__ and not mod.__file__.startswith(sys.argv[3]), mod
 
-    from app.data import InspectorData
-    from app.export import export_replay
+    from app.model.data import InspectorData
+    from app.view.export import export_replay
     from graspbench_core.grippers.display import GripperDisplay
-    from app.jobs import frames_from_recording
-    from app.state import Selection, resolve
+    from app.workers.jobs import frames_from_recording
+    from app.model.state import Selection, resolve
     from graspbench_core.trial import run_trial
 
     ycbv, grippers, out = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[4])

@@ -12,7 +12,7 @@ import plotly.graph_objects as go
 import trimesh
 from scipy.spatial import cKDTree
 
-from .scene import distance_rgb
+from app.view.scene import distance_rgb
 
 __all__ = [
     "COLOR_SCALE_MM",

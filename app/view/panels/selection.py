@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import viser
 
-from ..state import FILTERS
+from app.model.state import FILTERS
 
 __all__ = ["SelectionPanel", "image_label", "instance_label"]
 

@@ -25,7 +25,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any, Literal
 
-from .jobs import (
+from app.workers.jobs import (
     TrialCancelledError,
     TrialJob,
     TrialOutcome,

@@ -16,13 +16,12 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from app.model.data import WHAT_IF, InspectorData
+from app.model.poses import ScenePoses, scene_poses, what_if_T_c2o
 from graspbench_core.bop import Instance
 from graspbench_core.grasps import GraspSet
 from graspbench_core.pose_errors import PoseErrors
 from graspbench_core.vocabulary import TRIAL_OUTCOMES, condition_of
-
-from .data import WHAT_IF, InspectorData
-from .scene import ScenePoses, scene_poses, what_if_T_c2o
 
 __all__ = [
     "FILTERS",

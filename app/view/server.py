@@ -16,10 +16,10 @@ import numpy as np
 import viser
 import websockets.asyncio.server
 
-from .data import InspectorData
-from .first_view import first_view_scout
-from .session import ClientSession, SessionOptions
-from .trial_pool import TrialPool
+from app.model.data import InspectorData
+from app.model.first_view import first_view_scout
+from app.view.session import ClientSession, SessionOptions
+from app.workers.trial_pool import TrialPool
 
 __all__ = ["InspectorServer", "OriginPolicy"]
 
@@ -205,9 +205,8 @@ class InspectorServer:
         def body() -> None:
             t0 = time.perf_counter()
             try:
+                from app.model.state import Selection, resolve
                 from graspbench_core.grippers.display import GripperDisplay
-
-                from .state import Selection, resolve
 
                 d = self.data
                 if not d.images:
@@ -227,7 +226,7 @@ class InspectorServer:
                 d.cached(("gripper_display", sel.gripper), lambda: GripperDisplay(spec))
                 req = None
                 if r.instance is not None:
-                    from .jobs import TrialRequest, trial_api
+                    from app.workers.jobs import TrialRequest, trial_api
 
                     req = TrialRequest(
                         spec=spec,

@@ -36,14 +36,13 @@ from typing import BinaryIO
 import numpy as np
 import viser
 
+from app.model.data import InspectorData, safe_name
+from app.model.state import Resolved
+from app.view.scene import SceneView, outcome_rgb
 from graspbench_core.grippers.display import GripperDisplay
 from graspbench_core.meshes import decimated
 from graspbench_core.trial import TrialFrame
 from graspbench_core.vocabulary import OUTCOME_COLORS
-
-from .data import InspectorData, safe_name
-from .scene import SceneView, outcome_rgb
-from .state import Resolved
 
 __all__ = [
     "STATIC_PACKAGE",
@@ -99,7 +98,7 @@ def zip_export(folder: Path) -> Path:
 def caption_html(title: str, outcome: str, reason: str) -> str:
     """The replay page's caption: what was run, the outcome in its colour with the reason, and
     the legend of the view's colours (``data-caption``), fixed over the player."""
-    from .panels.view import compact_legend_html
+    from app.view.panels.view import compact_legend_html
 
     color = OUTCOME_COLORS.get(outcome, "#000000")
     return (
@@ -177,7 +176,7 @@ def export_replay(
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
         server.scene.set_up_direction("+z")
-        from .scene import look_from
+        from app.view.scene import look_from
 
         diameter = data.dataset.info(inst.obj_id).diameter_m if data.dataset else 0.15
         cam_pos, target = look_from(

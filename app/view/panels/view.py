@@ -6,9 +6,7 @@ from collections.abc import Callable
 
 import viser
 
-from graspbench_core.vocabulary import OUTCOME_COLORS, OUTCOMES
-
-from ..scene import (
+from app.view.scene import (
     COLOR_EST,
     COLOR_EST_GRIPPER,
     COLOR_GT,
@@ -19,6 +17,7 @@ from ..scene import (
     SELECTED_COLOR,
     UNTESTED_COLOR,
 )
+from graspbench_core.vocabulary import OUTCOME_COLORS, OUTCOMES
 
 __all__ = ["PART_LABELS", "ViewPanel", "compact_legend_html", "legend_html"]
 

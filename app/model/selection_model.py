@@ -5,7 +5,7 @@ store's definition, and why a grasp filter is empty.
 :class:`SelectionModel` reads :meth:`app.data.InspectorData.known_rows` (the store's rows with
 ``--store``; else the shared results cache and the demo's background results) and never writes
 them; a click's outcome stays in the page (an inspection is not a protocol trial). It is what
-:class:`app.session.ClientSession` asks; tests drive it without viser.
+:class:`app.view.session.ClientSession` asks; tests drive it without viser.
 """
 
 from __future__ import annotations
@@ -15,10 +15,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from app.model.data import InspectorData
+from app.model.state import GraspOutcomes, Resolved, store_condition
 from graspbench_core import metrics
-
-from .data import InspectorData
-from .state import GraspOutcomes, Resolved, store_condition
 
 __all__ = ["SelectionModel", "outcome_key"]
 

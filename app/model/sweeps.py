@@ -1,5 +1,6 @@
 """The inspector's tolerance sweep: the selected grasp at its estimate's error scaled 0 to 2x (or
-along one axis), run on the trial pool with the experiment's trial settings, and its figure.
+along one axis), run on the trial pool with the experiment's trial settings (its figure:
+:func:`app.view.panels.whatif.sweep_figure`).
 
 The sweep itself is the core's :func:`graspbench_core.tolerance.tolerance_sweep` (what
 ``graspbench tolerance`` runs), given an executor that submits its trials to the pool: at 1x it
@@ -12,17 +13,14 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import plotly.graph_objects as go
 
+from app.model.data import InspectorData
+from app.model.state import Resolved
+from app.workers.jobs import TrialRequest
+from app.workers.trial_pool import TrialPool
 from graspbench_core.tolerance import AXES, ToleranceSweep, axis_error, tolerance_sweep
-from graspbench_core.vocabulary import OUTCOME_COLORS, TRIAL_OUTCOMES
 
-from .data import InspectorData
-from .jobs import TrialRequest
-from .state import Resolved
-from .trial_pool import TrialPool
-
-__all__ = ["SWEEP_STEPS", "SweepRefusedError", "run_sweep", "sweep_figure"]
+__all__ = ["SWEEP_STEPS", "SweepRefusedError", "run_sweep"]
 
 SWEEP_STEPS = 11
 """Trials of one sweep."""
@@ -115,60 +113,3 @@ def run_sweep(
         settings=settings,
         execute=execute,
     )
-
-
-def sweep_figure(sweep: ToleranceSweep) -> go.Figure:
-    """Outcome against error, one point per trial in the outcome's colour, the last success
-    marked (and, along the estimate's error, the estimate itself at 1x)."""
-    rotation = sweep.along in AXES and sweep.along.startswith("r")
-    x = np.asarray(sweep.r_deg if rotation else sweep.t_mm)
-    unit = "deg" if rotation else "mm"
-    order = [o for o in TRIAL_OUTCOMES if o in set(sweep.outcomes) or o == "success"]
-    fig = go.Figure()
-    for o in order:
-        mask = np.array([v == o for v in sweep.outcomes])
-        if not mask.any():
-            continue
-        fig.add_scatter(
-            x=x[mask],
-            y=[o] * int(mask.sum()),
-            mode="markers",
-            marker={"size": 11, "color": OUTCOME_COLORS.get(o, "#000")},
-            name=o,
-            customdata=np.stack(
-                [np.asarray(sweep.scales)[mask], np.asarray(sweep.r_deg)[mask]], axis=1
-            ),
-            hovertemplate=(
-                f"%{{customdata[0]:.2f}}x: %{{x:.1f}} {unit}, %{{customdata[1]:.1f}} deg → {o}"
-                "<extra></extra>"
-            ),
-        )
-    k = sweep.holds_up_to
-    if k is not None:
-        fig.add_vline(
-            x=float(x[k]),
-            line_dash="dash",
-            line_color=OUTCOME_COLORS["success"],
-            annotation_text=f"holds up to {x[k]:.1f} {unit}",
-            annotation_position="top left",
-        )
-    if sweep.along == "the estimate's error":
-        one = int(np.argmin(np.abs(np.asarray(sweep.scales) - 1.0)))
-        fig.add_vline(
-            x=float(x[one]),
-            line_dash="dot",
-            line_color="#d62728",
-            annotation_text="the estimate",
-            annotation_position="bottom right",
-        )
-    fig.update_layout(
-        title={"text": f"Tolerance along {sweep.along}", "font": {"size": 13}},
-        height=260,
-        margin={"t": 45, "l": 80, "r": 10, "b": 45},
-        xaxis_title=f"{'rotation' if rotation else 'translation'} error ({unit})",
-        xaxis_tickformat=".1f",
-        xaxis_range=[-0.03 * float(x.max() or 1.0), 1.05 * float(x.max() or 1.0)],
-        yaxis={"categoryorder": "array", "categoryarray": order},
-        showlegend=False,
-    )
-    return fig

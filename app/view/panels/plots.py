@@ -16,10 +16,9 @@ import pandas as pd
 import plotly.graph_objects as go
 import viser
 
+from app.model.state import Resolved, store_condition
 from graspbench_core import figures, metrics
 from graspbench_core.vocabulary import OUTCOME_COLORS, OUTCOMES
-
-from ..state import Resolved, store_condition
 
 __all__ = [
     "PlotsPanel",

@@ -17,6 +17,10 @@ from typing import Any
 
 import pandas as pd
 
+from app.model.data import InspectorData
+from app.model.state import GraspOutcomes, Resolved
+from app.workers.jobs import TrialRequest
+from app.workers.trial_pool import TrialPool
 from graspbench_core.protocol import (
     RowContext,
     TrialSpec,
@@ -28,11 +32,6 @@ from graspbench_core.results_schema import COLUMNS, POSE_ERROR_COLUMNS
 from graspbench_core.stages import evaluation_stage, library_stage
 from graspbench_core.store import library_task_id
 from graspbench_core.vocabulary import condition_of
-
-from .data import InspectorData
-from .jobs import TrialRequest
-from .state import GraspOutcomes, Resolved
-from .trial_pool import TrialPool
 
 __all__ = [
     "EvalProgress",

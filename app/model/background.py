@@ -18,10 +18,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from .data import InspectorData
-from .live import EvalProgress, EvaluationCancelledError, evaluate_candidates
-from .state import GraspOutcomes, Resolved
-from .trial_pool import TrialPool
+from app.model.data import InspectorData
+from app.model.live import EvalProgress, EvaluationCancelledError, evaluate_candidates
+from app.model.state import GraspOutcomes, Resolved
+from app.workers.trial_pool import TrialPool
 
 __all__ = ["BackgroundEvaluations", "Evaluation", "background_evaluations", "evaluation_key"]
 

@@ -7,11 +7,14 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+import plotly.graph_objects as go
 import viser
 
-from graspbench_core.tolerance import AXES
+from graspbench_core.tolerance import AXES, ToleranceSweep
+from graspbench_core.vocabulary import OUTCOME_COLORS, TRIAL_OUTCOMES
 
-__all__ = ["SWEEP_ALONG", "WhatIfPanel"]
+__all__ = ["SWEEP_ALONG", "WhatIfPanel", "sweep_figure"]
 
 MAX_T_MM = 50.0
 MAX_R_DEG = 45.0
@@ -119,3 +122,60 @@ class WhatIfPanel:
         if event.client is None:
             return
         self._on_change(*self.get())
+
+
+def sweep_figure(sweep: ToleranceSweep) -> go.Figure:
+    """Outcome against error, one point per trial in the outcome's colour, the last success
+    marked (and, along the estimate's error, the estimate itself at 1x)."""
+    rotation = sweep.along in AXES and sweep.along.startswith("r")
+    x = np.asarray(sweep.r_deg if rotation else sweep.t_mm)
+    unit = "deg" if rotation else "mm"
+    order = [o for o in TRIAL_OUTCOMES if o in set(sweep.outcomes) or o == "success"]
+    fig = go.Figure()
+    for o in order:
+        mask = np.array([v == o for v in sweep.outcomes])
+        if not mask.any():
+            continue
+        fig.add_scatter(
+            x=x[mask],
+            y=[o] * int(mask.sum()),
+            mode="markers",
+            marker={"size": 11, "color": OUTCOME_COLORS.get(o, "#000")},
+            name=o,
+            customdata=np.stack(
+                [np.asarray(sweep.scales)[mask], np.asarray(sweep.r_deg)[mask]], axis=1
+            ),
+            hovertemplate=(
+                f"%{{customdata[0]:.2f}}x: %{{x:.1f}} {unit}, %{{customdata[1]:.1f}} deg → {o}"
+                "<extra></extra>"
+            ),
+        )
+    k = sweep.holds_up_to
+    if k is not None:
+        fig.add_vline(
+            x=float(x[k]),
+            line_dash="dash",
+            line_color=OUTCOME_COLORS["success"],
+            annotation_text=f"holds up to {x[k]:.1f} {unit}",
+            annotation_position="top left",
+        )
+    if sweep.along == "the estimate's error":
+        one = int(np.argmin(np.abs(np.asarray(sweep.scales) - 1.0)))
+        fig.add_vline(
+            x=float(x[one]),
+            line_dash="dot",
+            line_color="#d62728",
+            annotation_text="the estimate",
+            annotation_position="bottom right",
+        )
+    fig.update_layout(
+        title={"text": f"Tolerance along {sweep.along}", "font": {"size": 13}},
+        height=260,
+        margin={"t": 45, "l": 80, "r": 10, "b": 45},
+        xaxis_title=f"{'rotation' if rotation else 'translation'} error ({unit})",
+        xaxis_tickformat=".1f",
+        xaxis_range=[-0.03 * float(x.max() or 1.0), 1.05 * float(x.max() or 1.0)],
+        yaxis={"categoryorder": "array", "categoryarray": order},
+        showlegend=False,
+    )
+    return fig

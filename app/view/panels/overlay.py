@@ -7,7 +7,7 @@ from typing import Any
 
 import viser
 
-from ..overlay import RANGES
+from app.view.overlay import RANGES
 
 __all__ = ["CONDITION", "OFF", "OverlayPanel"]
 

@@ -10,7 +10,6 @@ Poses follow PROTOCOL.md: ``T_w2o_gt = T_w2c @ T_c2o_gt`` (the physical object, 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -21,7 +20,6 @@ from numpy.typing import NDArray
 from graspbench_core.grippers.display import GripperDisplay
 from graspbench_core.meshes import decimated
 from graspbench_core.transforms import (
-    euler_xyz_deg_to_matrix,
     invert,
     make_transform,
     matrix_to_quat_wxyz,
@@ -35,7 +33,6 @@ __all__ = [
     "GT_STYLES",
     "PARTS",
     "UNTESTED_COLOR",
-    "ScenePoses",
     "SceneView",
     "batched_wxyz_xyz",
     "distance_rgb",
@@ -44,8 +41,6 @@ __all__ = [
     "grasp_glyph",
     "hex_to_rgb",
     "outcome_rgb",
-    "scene_poses",
-    "what_if_T_c2o",
     "wxyz_xyz",
 ]
 
@@ -122,48 +117,6 @@ def batched_wxyz_xyz(T: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArr
     T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
     wxyzs = np.array([matrix_to_quat_wxyz(R) for R in T[:, :3, :3]]).reshape(-1, 4)
     return wxyzs, T[:, :3, 3].copy()
-
-
-def what_if_T_c2o(
-    T_c2o_gt: NDArray[np.float64],
-    t_mm: Sequence[float],
-    r_deg: Sequence[float],
-) -> NDArray[np.float64]:
-    """The GT pose with an error in the object frame: ``T_c2o_gt @ [R(r_deg) | t_mm / 1000]``.
-
-    ``r_deg`` are extrinsic x, y, z rotations (``Rz @ Ry @ Rx``) about the object's origin.
-    """
-    E = make_transform(euler_xyz_deg_to_matrix(*r_deg), np.asarray(t_mm, dtype=np.float64) / 1e3)
-    return np.asarray(T_c2o_gt, dtype=np.float64) @ E
-
-
-@dataclass(frozen=True)
-class ScenePoses:
-    """Every pose of one (instance, estimate, grasp) selection, world frame, metres."""
-
-    T_w2c: NDArray[np.float64]
-    T_w2o_gt: NDArray[np.float64]
-    T_w2o_est: NDArray[np.float64]
-    T_w2g_gt: NDArray[np.float64] | None
-    T_w2g_est: NDArray[np.float64] | None
-
-
-def scene_poses(
-    T_w2c: NDArray[np.float64],
-    T_c2o_gt: NDArray[np.float64],
-    T_c2o_est: NDArray[np.float64],
-    T_o2g: NDArray[np.float64] | None,
-) -> ScenePoses:
-    """The pose chain of PROTOCOL.md for one grasp (``T_o2g`` None: no grasp selected)."""
-    T_w2o_gt = T_w2c @ T_c2o_gt
-    T_w2o_est = T_w2c @ T_c2o_est
-    return ScenePoses(
-        T_w2c=np.asarray(T_w2c, dtype=np.float64),
-        T_w2o_gt=T_w2o_gt,
-        T_w2o_est=T_w2o_est,
-        T_w2g_gt=None if T_o2g is None else T_w2o_gt @ T_o2g,
-        T_w2g_est=None if T_o2g is None else T_w2o_est @ T_o2g,
-    )
 
 
 def frustum_fov_aspect(K: NDArray[np.float64]) -> tuple[float, float]:

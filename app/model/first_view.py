@@ -18,12 +18,11 @@ from dataclasses import dataclass
 
 import pandas as pd
 
+from app.model.background import background_evaluations
+from app.model.data import InspectorData
+from app.model.state import Selection, resolve
+from app.workers.trial_pool import TrialPool
 from graspbench_core.pose_errors import te
-
-from .background import background_evaluations
-from .data import InspectorData
-from .state import Selection, resolve
-from .trial_pool import TrialPool
 
 __all__ = [
     "FirstView",

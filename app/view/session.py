@@ -20,17 +20,13 @@ import numpy as np
 import pandas as pd
 import viser
 
-from graspbench_core import metrics
-from graspbench_core.grippers.display import GripperDisplay
-from graspbench_core.trial import TrialFrame
-from graspbench_core.trial_story import story_markdown, story_reason, trial_story
-
-from .background import Evaluation, background_evaluations, evaluation_key
-from .data import WHAT_IF, InspectorData
-from .first_view import FirstView, first_view_scout
-from .jobs import TrialJob, TrialRequest, trial_api
-from .live import LiveRows
-from .panels import (
+from app.model.background import Evaluation, background_evaluations, evaluation_key
+from app.model.data import WHAT_IF, InspectorData
+from app.model.first_view import FirstView, first_view_scout
+from app.model.live import LiveRows
+from app.model.selection_model import SelectionModel, outcome_key
+from app.model.state import GraspOutcomes, Resolved, Selection, filter_grasps, resolve
+from app.view.panels import (
     ChartsPanel,
     EvaluatePanel,
     ExportPanel,
@@ -43,11 +39,14 @@ from .panels import (
     WhatIfPanel,
     compact_legend_html,
 )
-from .replay import ReplayPlayer, phase_starts
-from .scene import SceneView, frame_grasp, look_from, outcome_rgb
-from .selection_model import SelectionModel, outcome_key
-from .state import GraspOutcomes, Resolved, Selection, filter_grasps, resolve
-from .trial_pool import TrialPool
+from app.view.replay import ReplayPlayer, phase_starts
+from app.view.scene import SceneView, frame_grasp, look_from, outcome_rgb
+from app.workers.jobs import TrialJob, TrialRequest, trial_api
+from app.workers.trial_pool import TrialPool
+from graspbench_core import metrics
+from graspbench_core.grippers.display import GripperDisplay
+from graspbench_core.trial import TrialFrame
+from graspbench_core.trial_story import story_markdown, story_reason, trial_story
 
 __all__ = ["ClientSession", "SessionOptions"]
 
@@ -264,7 +263,8 @@ class ClientSession:
         """Run the selected grasp along ``along`` (the estimate's error scaled 0-2x, or an axis)
         on the pool in the background and plot outcome against error (the What-if folder);
         says why when the selection cannot be swept."""
-        from .sweeps import SWEEP_STEPS, SweepRefusedError, run_sweep, sweep_figure
+        from app.model.sweeps import SWEEP_STEPS, SweepRefusedError, run_sweep
+        from app.view.panels.whatif import sweep_figure
 
         r = self.resolved
         panel = self.whatif
@@ -992,9 +992,9 @@ class ClientSession:
 
     def set_overlay(self, choice: str | None) -> None:
         """Overlay a reconstruction on the GT mesh, coloured by distance: ``choice`` a method,
-        :data:`~app.panels.overlay.CONDITION` (the selected condition's reconstruction) or
-        None / :data:`~app.panels.overlay.OFF`."""
-        from .panels.overlay import OFF
+        :data:`~app.view.panels.overlay.CONDITION` (the selected condition's reconstruction) or
+        None / :data:`~app.view.panels.overlay.OFF`."""
+        from app.view.panels.overlay import OFF
 
         with self._lock:
             self._overlay = None if choice in (None, OFF) else choice
@@ -1007,7 +1007,7 @@ class ClientSession:
             self._update_overlay(self.resolved)
 
     def _update_overlay(self, r: Resolved) -> None:
-        from .overlay import (
+        from app.view.overlay import (
             RANGES,
             colour_scale_mm,
             distance_coloured,
@@ -1016,7 +1016,7 @@ class ClientSession:
             surface_distance_m,
             surface_distances_mm,
         )
-        from .panels.overlay import CONDITION
+        from app.view.panels.overlay import CONDITION
 
         choice = getattr(self, "_overlay", None)
         if choice is None or r.instance is None:
@@ -1087,7 +1087,7 @@ class ClientSession:
     def export(self) -> str:
         """Write the current replay (self-contained ``replay.html``, recording, player) under
         the export folder and send its zip to the browser as a download; returns the folder."""
-        from .export import default_export_root, export_replay
+        from app.view.export import default_export_root, export_replay
 
         rec = self.trial
         if rec is None or not rec.job.done.is_set() or not rec.job.frames:

@@ -1,0 +1,2 @@
+"""The inspector's view: the 3D scene, the panels, one page (session), the server, replays and
+exports."""
