@@ -617,7 +617,7 @@ def s_est_error_grid_figure(
             _rho_title(POSE_ERROR_LABELS[m], r, n) for m, (r, n) in zip(metrics_, rhos, strict=True)
         ],
         shared_yaxes=True,
-        vertical_spacing=0.12,
+        vertical_spacing=0.16,
         horizontal_spacing=0.06,
     )
     palette = plotly.colors.qualitative.D3

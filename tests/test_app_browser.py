@@ -870,3 +870,31 @@ def test_what_if_mode_and_the_tolerance_sweep_curve(demo_server, demo_data, brow
         _both_sizes(page, tmp_path, "sweep")
     finally:
         page.close()
+
+
+def test_the_demo_charts_fill_from_the_background_results(demo_server, browser, tmp_path):
+    """Item 2: the demo's gt->gt results computed once in the background (at this server's
+    first start on a fresh cache: the charts say how far along it is) fill every chart of the
+    first view: six rho panels over at least 3 points each, without evaluating by hand."""
+    page = browser.new_page()
+    page.set_viewport_size({"width": 1400, "height": 900})
+    try:
+        page.goto(demo_server)
+        page.get_by_role("button", name="Run trial").wait_for(timeout=60_000)
+        page.get_by_text("First view:", exact=False).first.wait_for(timeout=240_000)
+        _tab(page, "Charts")
+        page.get_by_role("button", name="Show charts").click()
+        note = page.get_by_text(re.compile(r"demo results: (complete|computing|the background)"))
+        note.first.wait_for(timeout=60_000)  # how far along, or done
+        page.get_by_text("demo results: complete", exact=False).first.wait_for(timeout=480_000)
+        full = re.compile(r"ρ = -?\d\.\d\d \(n=(\d+)\)")
+
+        def six_full_panels() -> bool:
+            texts = page.locator(".js-plotly-plot").first.inner_text()
+            ns = [int(n) for n in full.findall(texts)]
+            return len(ns) >= 6 and min(ns) >= 3
+
+        _wait(six_full_panels, 60, "six rho panels over >= 3 points")
+        _shoot(page, tmp_path / "charts-full-1400x900.png")
+    finally:
+        page.close()

@@ -17,7 +17,7 @@ class ChartsPanel:
         self.intro = gui.add_markdown(
             "S_est against each of the six pose errors for every known instance of the "
             "gripper and condition, the outcome shares per stage, S_gen per gripper and the "
-            "worst cases. Click a point to select that instance."
+            "worst cases (choosing one selects that instance; hover a point for its instance)."
         )
         self.button: viser.GuiButtonHandle = gui.add_button("Show charts")
         self.button.on_click(lambda e: on_open() if e.client is not None else None)

@@ -222,7 +222,7 @@ class PlotsPanel:
                 "Worst cases", (_PICK_NONE,), hint="the known instances with the lowest S_est"
             )
             self.s_est = gui.add_plotly(
-                first.get("s_est", (None, _empty("S_est", "loading")))[1], aspect=0.75
+                first.get("s_est", (None, _empty("S_est", "loading")))[1], aspect=1.5
             )
             self.outcomes = gui.add_plotly(
                 first.get("outcomes", (None, _empty("Outcomes", "loading")))[1], aspect=1.3
