@@ -139,14 +139,16 @@ def _serve(data_kwargs: dict, args: argparse.Namespace, *, title: str) -> int:
         options=SessionOptions(export_dir="" if args.export_dir is None else str(args.export_dir)),
         allow_origins=args.allow_origin,
     )
-    server.prewarm()
     background = None
     if data_kwargs.get("demo_results") and data.experiment is not None:
         from app.model.demo_results import DemoResults
 
         background = DemoResults(data.experiment, workers=2, on_rows=data.rows_changed)
-        data.add_row_source(background.rows)
+        # registered before the first-view scout starts: it waits for these rows
+        data.add_row_source(background.rows, ready=background.done)
         data.background_note = background.describe
+    server.prewarm()
+    if background is not None:
         background.start()
         print(f"demo results: {background.store_path} (gt->gt, computed once in the background)")
     print(f"graspbench {title}: {data.summary().replace('**', '')}")

@@ -709,6 +709,9 @@ def test_export_downloads_a_zip_that_plays_from_disk(demo_server, demo_data, bro
         _go_default(page, demo_data)
         page.get_by_role("button", name="Run trial").click()
         _wait_outcome(page, 60)
+        label = page.locator("[data-outcome]").first.inner_text()  # the reason tells the story
+        stories = ("pushed away", "held:", "dropped:", "collision:", "touched, not", "nothing")
+        assert any(x in label for x in stories), label
         _folder(page, "Export")
         with page.expect_download(timeout=60_000) as dl:
             page.get_by_role("button", name="Export replay").click()
@@ -719,6 +722,11 @@ def test_export_downloads_a_zip_that_plays_from_disk(demo_server, demo_data, bro
     with zipfile.ZipFile(archive) as z:
         z.extractall(tmp_path / "unzipped")
     (html_file,) = (tmp_path / "unzipped").glob("*/replay.html")
+    # the server-rendered videos, and the page's caption with the outcome and the legend
+    assert (html_file.parent / "replay.mp4").stat().st_size > 5_000
+    assert (html_file.parent / "replay.gif").stat().st_size > 5_000
+    page_text = html_file.read_text()
+    assert 'data-caption="1"' in page_text and 'data-legend="compact"' in page_text
     replay = browser.new_page()
     replay.set_viewport_size({"width": 1024, "height": 700})
     try:
@@ -728,6 +736,8 @@ def test_export_downloads_a_zip_that_plays_from_disk(demo_server, demo_data, bro
             " && window.__viserMutable.nodePoseData['/gripper_est']",
             timeout=60_000,
         )
+        caption = replay.locator("[data-caption]").first
+        assert caption.is_visible() and "Outcome:" in caption.inner_text()
         _shoot(replay, tmp_path / "export-from-disk.png")
     finally:
         replay.close()

@@ -877,6 +877,7 @@ def _shows_the_effect(s: ClientSession) -> None:
     assert s.selection.grasp in set(ids.tolist())
 
 
+@pytest.mark.slow  # the first-view scout evaluates up to a dozen selections
 def test_pages_open_on_grasps_that_hold_at_gt_and_fail_at_the_estimate(
     tmp_path, monkeypatch, pool, ycbv_dir, grippers_dir
 ) -> None:
@@ -1191,6 +1192,7 @@ def test_overlay_of_a_real_reconstruction_reads_and_follows_the_condition(tmp_pa
         s.client.server.stop()
 
 
+@pytest.mark.slow  # a dozen whole-lift trials on one worker
 def test_a_click_waiting_for_a_worker_says_queued(data) -> None:
     """One busy worker: a Run trial click says "queued (n ahead)" until the worker takes it,
     then runs; the timing line says how long it waited."""

@@ -18,6 +18,7 @@ import json
 import logging
 import re
 import threading
+import time
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -201,6 +202,7 @@ class InspectorData:
         self._cache_store: Any = None
         self._cache_rows: Any = None
         self._row_sources: list[Callable[[], Any]] = []
+        self._sources_ready: list[threading.Event] = []
         self._known: Any = None
         """The combined known rows (cache and row sources), rebuilt after a change."""
         self._rows_listeners: list[Callable[[], None]] = []
@@ -441,13 +443,22 @@ class InspectorData:
                 self._known = _combined([self._cache_rows, *(f() for f in self._row_sources)])
             return self._known
 
-    def add_row_source(self, rows: Callable[[], Any]) -> None:
+    def add_row_source(
+        self, rows: Callable[[], Any], *, ready: threading.Event | None = None
+    ) -> None:
         """Also show the rows ``rows()`` returns (a results store written by a background run
         of the same experiment: the same candidates and settings); call :meth:`rows_changed`
-        when they change."""
+        when they change; ``ready`` is set once the source holds all it will."""
         with self._results_lock:
             self._row_sources.append(rows)
+            if ready is not None:
+                self._sources_ready.append(ready)
             self._known = None
+
+    def wait_for_row_sources(self, timeout_s: float) -> bool:
+        """Wait until every row source is complete (True), or ``timeout_s`` passed."""
+        end = time.monotonic() + timeout_s
+        return all(ev.wait(max(0.0, end - time.monotonic())) for ev in list(self._sources_ready))
 
     def rows_changed(self) -> None:
         """A row source has new rows: every page is told (:meth:`on_rows_changed`)."""

@@ -34,6 +34,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+SOURCES_WAIT_S = 600.0
+"""How long (s) the scout waits for a background run of the experiment before scouting."""
+
 SCOUT_TE_MM = 12.0
 """The translation error the scout tries first (mm): large enough to break some grasps, small
 enough to keep others."""
@@ -213,6 +216,9 @@ class FirstViewScout:
 
     def _run(self) -> None:
         try:
+            # a background run of the experiment (the demo's) answers from its rows: wait for
+            # it rather than evaluate the same selections beside it
+            self.data.wait_for_row_sources(SOURCES_WAIT_S)
             if self.known() is None and self.data.store_path is None:
                 self._scout()
         except Exception:

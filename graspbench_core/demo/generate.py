@@ -37,9 +37,10 @@ CONFIG_OBJECTS = (4, 14, 21)
 CONFIG_GRIPPERS = ("franka", "robotiq_2f_85")
 CONFIG_RECON = ("neuralangelo", "instant-ngp")
 """Reconstructions of the demo config: a good one and a poor one."""
-CONFIG_N_CANDIDATES = 120
+CONFIG_N_CANDIDATES = 60
 """Candidates per (mesh, gripper, object) of the demo experiment, which `graspbench demo` opens:
-enough for a library per pair, few enough that an evaluation takes seconds on 2 cores."""
+enough for a library per pair (about 30 grasps), few enough that an evaluation takes seconds and
+the whole gt->gt part of the experiment a minute or two on 2 cores."""
 
 
 def _write_mesh(path: Path, mesh_m: trimesh.Trimesh) -> None:

@@ -25,7 +25,7 @@ __all__ = [
     "holds_demo",
 ]
 
-DEMO_VERSION = "10"
+DEMO_VERSION = "11"
 """Bump when the generated content changes: caches of another version are rebuilt."""
 DATASET_NAME = "ycbvdemo"
 SPLIT = "test"
