@@ -217,7 +217,7 @@ def demo_experiment(root: Path):
 
 
 def demo_inspector_data(root: Path):
-    """The :class:`~app.data.InspectorData` `graspbench demo` serves for a demo folder."""
+    """The :class:`~app.model.data.InspectorData` `graspbench demo` serves for a demo folder."""
     from app.model.data import InspectorData
 
     return InspectorData.from_config(demo_experiment(root))

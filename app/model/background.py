@@ -1,10 +1,12 @@
 """Evaluations in the background, shared by every tab of a server.
 
 An evaluation runs the protocol's stage sequence for one selection (instance, gripper, estimator,
-condition: :func:`app.live.evaluate_candidates`) on the trial pool's batch lane, so a Run trial
+condition: :func:`app.model.live.evaluate_candidates`) on the trial pool's batch lane, so a Run
+trial
 click always goes first. :class:`BackgroundEvaluations` runs each selection's evaluation once:
 a second tab (or the first-view scout) asking for the same selection follows the running one.
-Rows go to the shared results cache (:meth:`app.data.InspectorData.record_rows`) as soon as the
+Rows go to the shared results cache (:meth:`app.model.data.InspectorData.record_rows`) as soon as
+the
 evaluation ends, so every tab, a reload and a restarted server see them.
 
 An evaluation nobody follows any more (its tabs closed or moved on) is cancelled between trials.

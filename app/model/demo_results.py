@@ -6,7 +6,8 @@ first start :class:`DemoResults` runs the experiment reduced to what fits in a f
 cores (the GT meshes, condition ``gt->gt``, every object, gripper and instance; the same
 candidates and trial settings, so the same rows as a full ``graspbench run`` of the TOML) with
 the batch runner into a results store under the per-user cache. The inspector reads that store
-beside its own results cache (:meth:`app.data.InspectorData.known_rows`), so after the first start
+beside its own results cache (:meth:`app.model.data.InspectorData.known_rows`), so after the
+first start
 every chart is full when a page opens; while the run goes on, the charts say how far along it is.
 A killed server resumes the run at the next start (the store keeps every finished task).
 """

@@ -2,7 +2,7 @@
 instance, its per-grasp outcomes (with this page's own Run trial clicks on top), S_est by the
 store's definition, and why a grasp filter is empty.
 
-:class:`SelectionModel` reads :meth:`app.data.InspectorData.known_rows` (the store's rows with
+:class:`SelectionModel` reads :meth:`app.model.data.InspectorData.known_rows` (the store's rows with
 ``--store``; else the shared results cache and the demo's background results) and never writes
 them; a click's outcome stays in the page (an inspection is not a protocol trial). It is what
 :class:`app.view.session.ClientSession` asks; tests drive it without viser.

@@ -58,7 +58,7 @@ class Selection:
     """Index of the instance in the image's ``scene_gt.json`` list."""
     gripper: str = "franka"
     estimator: str = WHAT_IF
-    """An estimator name (``InspectorData.estimators``) or :data:`~app.data.WHAT_IF`."""
+    """An estimator name (``InspectorData.estimators``) or :data:`~app.model.data.WHAT_IF`."""
     condition: str = "gt->gt"
     """``planned->estimated`` mesh sources (``gt->gt``, ``gt->nerfacto``, ...)."""
     grasp: int = 0

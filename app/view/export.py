@@ -1,6 +1,6 @@
 """Export a replay as a self-contained player page, a ``.viser`` recording and a zip of both.
 
-The scene is rebuilt with the same :class:`~app.scene.SceneView` code on a private, local viser
+The scene is rebuilt with the same :class:`~app.view.scene.SceneView` code on a private, local viser
 server with no clients, whose scene serializer records the frames with their timing
 (``insert_sleep``). The folder gets
 

@@ -1,6 +1,7 @@
 """The per-client replay player: plays a live trial's frames into a client's scene.
 
-:class:`ReplayPlayer` plays a job's frames (:mod:`app.jobs`) at real-time pace (``speed``), each
+:class:`ReplayPlayer` plays a job's frames (:mod:`app.workers.jobs`) at real-time pace
+(``speed``), each
 frame inside ``atomic()``; it follows a running job (first frame as soon as it exists) and
 scrubs / pauses / resumes.
 """

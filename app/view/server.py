@@ -145,7 +145,8 @@ class InspectorServer:
     ----------
     workers
         Trial workers shared by every client for batch work and live trials; ``interactive_workers``
-        more take only Run trial clicks (:mod:`app.trial_pool`), so a click never waits in line.
+        more take only Run trial clicks (:mod:`app.workers.trial_pool`), so a click never waits
+        in line.
     worker_kind
         ``process`` (default: one worker process per worker, parallel on every core, started in
         the background once the server is up) or ``thread`` (one GIL; for debugging).
@@ -177,7 +178,7 @@ class InspectorServer:
             interactive_workers=interactive_workers,
         )
         self.scout = first_view_scout(data, self.pool)
-        """Finds the first view every new page opens on (:mod:`app.first_view`)."""
+        """Finds the first view every new page opens on (:mod:`app.model.first_view`)."""
         self.sessions: dict[int, ClientSession] = {}
         self._lock = threading.Lock()
         self.server = _viser_server_with_origin_check(host, port, self.origins)

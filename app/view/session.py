@@ -2,8 +2,9 @@
 
 Every client gets a :class:`ClientSession` (per-client state: two browsers choose, run and
 replay independently). GUI callbacks run on viser's thread pool; a session serialises its own
-updates with a lock, runs trials on the server's shared :class:`~app.trial_pool.TrialPool` (never in
-the event loop) and plays replays on its own :class:`~app.replay.ReplayPlayer` thread, each
+updates with a lock, runs trials on the server's shared
+:class:`~app.workers.trial_pool.TrialPool` (never in
+the event loop) and plays replays on its own :class:`~app.view.replay.ReplayPlayer` thread, each
 frame inside ``client.atomic()``. :meth:`close` (client left) cancels its work.
 """
 
@@ -71,7 +72,7 @@ class SessionOptions:
     """Compute the outcomes of the selection's candidates in the background when they are not
     known (the transition filters fill without a click)."""
     first_view: bool = True
-    """Open on the first view worth looking at (:mod:`app.first_view`)."""
+    """Open on the first view worth looking at (:mod:`app.model.first_view`)."""
 
 
 def _triple(v: tuple[float, float, float]) -> str:
@@ -563,7 +564,7 @@ class ClientSession(TrialController):
     # ---- trials ---------------------------------------------------------------------------
     # ---- view -----------------------------------------------------------------------------
     def set_visible(self, part: str, visible: bool) -> None:
-        """Show or hide a part of the view (:data:`app.scene.PARTS`)."""
+        """Show or hide a part of the view (:data:`app.view.scene.PARTS`)."""
         with self._lock, self.client.atomic():
             self.view.set_visible(part, visible)
 
@@ -773,7 +774,7 @@ class ClientSession(TrialController):
             self._update_overlay(self.resolved)
 
     def set_overlay_range(self, label: str) -> None:
-        """The overlay's colour range: a key of :data:`app.overlay.RANGES`."""
+        """The overlay's colour range: a key of :data:`app.view.overlay.RANGES`."""
         with self._lock:
             self._overlay_range = label
             self._update_overlay(self.resolved)

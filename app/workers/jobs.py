@@ -3,9 +3,10 @@
 - :class:`TrialRequest` is everything one trial needs (gripper spec, the physical mesh at its true
   pose, the executed TCP pose, the jaw width). :func:`run_trial_request` calls **the** trial
   function of :mod:`graspbench_core.trial` (the batch runner's): there is no second physics here.
-- :class:`TrialJob` runs a request on the shared worker pool (:mod:`app.trial_pool`, never in the
+- :class:`TrialJob` runs a request on the shared worker pool (:mod:`app.workers.trial_pool`,
+  never in the
   event loop) and collects the trial's :class:`~graspbench_core.trial.TrialFrame` values as they
-  are produced; the player (:mod:`app.replay`) follows it.
+  are produced; the player (:mod:`app.view.replay`) follows it.
 """
 
 from __future__ import annotations

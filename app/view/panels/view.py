@@ -30,7 +30,7 @@ PART_LABELS: dict[str, str] = {
     "gripper": "Executing gripper",
     "axes": "World axes",
 }
-"""The toggle of each of :data:`app.scene.PARTS`."""
+"""The toggle of each of :data:`app.view.scene.PARTS`."""
 
 
 def _swatch(rgb: tuple[int, int, int], text: str, *, opacity: float = 1.0) -> str:
