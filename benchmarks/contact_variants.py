@@ -1,4 +1,4 @@
-"""Contact and control changes against the physics' own noise floor (issue 15, item 5).
+"""Contact and control changes against the physics' own noise floor.
 
 Each variant changes the contact model or the closing control of today's trial, applied in
 this process only (the library is not changed; a variant that wins is then built into it):

@@ -1,6 +1,6 @@
 """Time to build every report figure from a results store of ~1 million SYNTHETIC rows.
 
-Target (issue 6): under 10 s for reading the store and building every figure and table.
+Target: under 10 s for reading the store and building every figure and table.
 The rows are synthetic test input (``results_schema.synthetic_rows``), not simulated results.
 The store has one file per task as the runner writes it (~2,100 tasks), then is compacted
 (``ResultsStore.compact``); both read times are reported, the target is checked on the compacted

@@ -7,7 +7,7 @@ start, cold; read back at the next, warm).
 
 Clients are real websocket connections speaking viser's protocol (``viser-v1.1.1``), so the
 server builds a full session (scene, panels) for each; the "click" is the server-side call the
-Run trial button triggers (``ClientSession.run_trial``). Targets (issue 7): first frame under
+Run trial button triggers (``ClientSession.run_trial``). Targets: first frame under
 200 ms; outcome label under the trial's own simulated duration (faster than real time); start to
 ready under 5 s. The machine is shared by several jobs: figures are noisy.
 
@@ -291,7 +291,7 @@ def main() -> None:
         else f"trial workers: 2 + 4 interactive-only {kind}s"
     )
     # trial latency on the first image's first instance: no first view, no background
-    # evaluations competing with the clicks (what the figures measured before issue 14)
+    # evaluations competing with the clicks (what the first figures measured)
     server = InspectorServer(
         data,
         port=_free_port(),

@@ -1,6 +1,6 @@
 """Benchmark: BOP pose errors of the 55 real YCB-V slice instances, full symmetry handling.
 
-Target (issue 2): all 55 instances, MSSD with continuous symmetries, in under 2 s on one core.
+Target: all 55 instances, MSSD with continuous symmetries, in under 2 s on one core.
 Baseline: the BOP-toolkit way (every model point x every symmetry for MSSD and MSPD), on the same
 instances in the same run. Mesh loading is timed separately (it is I/O, done once per object).
 

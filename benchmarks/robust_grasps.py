@@ -1,4 +1,4 @@
-"""Benchmark: knife-edge grasps in the library stage and how far they move S_est (issue 15).
+"""Benchmark: knife-edge grasps in the library stage and how far they move S_est.
 
 Runs the real slice (YCB-V objects 2 cracker box, 6 tuna fish can, 14 mug by default, the real
 GDRNPP and ZS6D estimates, gt->gt) through the batch runner with the default knife-edge check

@@ -8,7 +8,7 @@
    no runner at all (on this 2-vCPU machine two busy processes slow each other by ~15-35 %).
 3. Time to build every figure from 1 million synthetic rows (in memory; ``benchmarks/figures.py``
    also times the store read). Target < 10 s.
-4. ``--share-gt``: issue 15's shared gt stage instead. The same experiment with four estimators
+4. ``--share-gt``: the shared gt stage instead. The same experiment with four estimators
    (the real GDRNPP and ZS6D results, each also read a second time under another name: the gt
    stage's work does not depend on what the estimates are) is run with the sharing off and on,
    alternating (``--repeats`` pairs, 2 workers), from the same sampled candidates; prints the
@@ -137,7 +137,7 @@ def machine_scaling(grasps: Path) -> tuple[float, float, float]:
 
 
 def share_gt_benchmark(objects: list[int], grippers: list[str], n: int, repeats: int) -> None:
-    """Issue 15, item 1: the evaluation stage with the shared gt stage off and on (A/B)."""
+    """The evaluation stage with the shared gt stage off and on (A/B)."""
     import pandas as pd
 
     run = dict(estimators=SHARED_ESTIMATORS)

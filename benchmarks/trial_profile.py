@@ -1,4 +1,4 @@
-"""Where a fast trial's time goes, per gripper, against the 20 trials/s/core target (issue 15).
+"""Where a fast trial's time goes, per gripper, against the 20 trials/s/core target.
 
 For each real object (YCB-V obj 2 cracker box, 6 tuna fish can, 14 mug by default) and each of
 the nine real grippers, ``--n`` antipodal grasps (seed 0, as ``trial_throughput.py``) are run
@@ -58,7 +58,7 @@ from graspbench_core.physics_world import convex_decomposition
 from graspbench_core.trial import TrialSettings, get_world, run_trial
 
 TARGET_TRIALS_PER_S = 20.0
-"""Issue 15, item 2: the fast trial at >= 20 trials/s/core over the nine real grippers."""
+"""The fast trial at >= 20 trials/s/core over the nine real grippers."""
 BUCKETS = ("step", "closest_penetration", "closest_touching", "closest_near", "pybullet_other")
 
 

@@ -48,7 +48,7 @@ from graspbench_core.trial import TrialSettings, reference_settings, run_trial
 TARGET_RATIO = 5.0
 TARGET_AGREEMENT = 0.97
 TARGET_FLOOR_GAP = 0.01
-"""Issue 15, item 3: fast-vs-reference agreement within 1 point of the reference's own
+"""Fast-vs-reference agreement within 1 point of the reference's own
 self-agreement under the shift, per gripper."""
 DEFAULT_PERTURB_M = 1e-6
 FLOOR_COLUMNS = ("group", "n", "fast_vs_ref", "ref_vs_shifted_ref", "difference", "within_1_point")

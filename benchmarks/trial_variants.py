@@ -1,5 +1,5 @@
 """A changed fast trial against today's, on the same grasps: speed ratio and outcome agreement
-against the noise floor (issue 15, item 2).
+against the noise floor.
 
 For each real object (YCB-V obj 2, 6, 14 by default) and each of the nine real grippers,
 ``--n`` antipodal grasps (seed 0, as ``trial_throughput.py``) run with the base fast settings

@@ -1,5 +1,5 @@
-"""How far a WSG 50 lets a perfect box creep while it squeezes it in zero gravity (issue 15,
-item 5: a PyBullet contact artefact measured before anything is changed).
+"""How far a WSG 50 lets a perfect box creep while it squeezes it in zero gravity (a PyBullet
+contact artefact, measured before anything is changed).
 
 ``--n`` top grasps (seed 0) on a box of 0.6 x the gripper's maximum width x 5 cm x 8 cm, each
 shifted up to 1 cm sideways and 1 cm in depth and turned up to 10 deg about its approach axis,

@@ -271,7 +271,7 @@ def mesh_source_s_gen_table(df: pd.DataFrame, *, no_candidates: NoCandidates = (
 def s_est_table(df: pd.DataFrame, *, robust_only: bool = False) -> pd.DataFrame:
     """``S_est`` per (instance, gripper, estimator, condition), with the instance's pose errors.
 
-    ``robust_only``: the robust reading (issue 15): ``G_gt`` and the est successes counted over
+    ``robust_only``: the robust reading: ``G_gt`` and the est successes counted over
     the library grasps that passed the knife-edge check only (rows with ``robust`` set); an
     (instance, gripper) none of whose gt successes is robust has NaN there. The default is the
     paper's definition, over every library grasp.

@@ -34,7 +34,7 @@ Row conventions (what the runner must write)
   ``detected=True``.
 - ``robust``: ``False`` for a library grasp on a knife edge: a ``stage="library"`` success
   whose outcome changed when it was run again shifted ``robust_shift_m`` along its closing axis
-  or turned ``robust_turn_deg`` about its approach axis (issue 15; the settings hash records
+  or turned ``robust_turn_deg`` about its approach axis (the settings hash records
   both sizes). The gt and est rows of that grasp carry the library's flag; every other row
   (failed candidates, ``library_on_gt``) is ``True``: robust S_est is S_est over the ``G_gt``
   grasps with ``robust`` set.

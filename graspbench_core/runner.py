@@ -172,7 +172,7 @@ class RunSummary:
 
     @property
     def trials_stored_per_s(self) -> float:
-        """Trial rows stored per second of wall time (issue 15's evaluation throughput)."""
+        """Trial rows stored per second of wall time (the evaluation throughput)."""
         return self.trials_stored / self.wall_s if self.wall_s > 0 else 0.0
 
 

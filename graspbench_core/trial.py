@@ -168,7 +168,7 @@ class TrialSettings:
     early_drop: Literal["clear_of_gripper", "fewer_than_two_fingers"] = "clear_of_gripper"
     """Fast protocol: what ends the lift or the hold early as ``slipped``: no part of the
     gripper within ``dropped_clearance_m`` of the object (default: lost for good), or fewer
-    than two fingers touching it (before issue 15: a three-finger hand whose object slides
+    than two fingers touching it (the earlier rule: a three-finger hand whose object slides
     and is held again by the end was called ``slipped`` where the reference, judged only at
     the end, says ``success``)."""
     dropped_clearance_m: float = tol.dropped_clearance_m
@@ -218,8 +218,8 @@ class TrialSettings:
     near_query: Literal["staged", "single"] = "staged"
     """How the trial asks whether the gripper at the target is within ``far_from_object_m`` of
     the object, and how near: ``staged`` (within 1 cm, then 5 cm, then ``far_from_object_m``,
-    stopping at the first answer) or ``single`` (one query at ``far_from_object_m``, as before
-    issue 15). Same answer, same trial (``tests/test_trial.py``); staged is cheaper."""
+    stopping at the first answer) or ``single`` (one query at ``far_from_object_m``, the earlier
+    way). Same answer, same trial (``tests/test_trial.py``); staged is cheaper."""
 
     def __post_init__(self) -> None:
         for name in (

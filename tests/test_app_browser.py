@@ -422,7 +422,7 @@ def _context_nodes(page) -> list[str]:
 
 
 def test_scene_graph_holds_every_instance_once_after_switches(demo_server, demo_data, browser):
-    """Issue 14 item 1, in the page: after switching instances, the browser's scene graph has
+    """In the page: after switching instances, the browser's scene graph has
     one grey context node per other instance of the image (none twice, none missing)."""
     from app.view.panels.selection import instance_label
 
@@ -447,7 +447,7 @@ def test_scene_graph_holds_every_instance_once_after_switches(demo_server, demo_
 
 RHO = re.compile(r"ρ (= -?\d\.\d\d \(n=\d+\)|needs 3|undefined)")
 VIEWPORTS = ((1400, 900), (1024, 700))
-"""The two window sizes every screenshot of the issue 14 tests is taken at."""
+"""The two window sizes every screenshot of the inspector is taken at."""
 
 
 def _both_sizes(page, tmp_path: Path, name: str) -> list[Path]:
@@ -474,7 +474,7 @@ def _grasp_info(page) -> str:
 
 
 def test_first_view_opens_on_grasps_that_fail_at_the_estimate(demo_server, browser, tmp_path):
-    """Item 2: a new page opens (or, while the scout still looks, moves) on an instance and
+    """A new page opens (or, while the scout still looks, moves) on an instance and
     gripper whose grasps hold at the GT pose and fail at the estimate; the filter is filled
     without a click."""
     page = _open(browser, demo_server)
@@ -502,7 +502,7 @@ def test_first_view_opens_on_grasps_that_fail_at_the_estimate(demo_server, brows
 def test_view_toggles_legend_error_line_wireframe_and_camera(
     demo_server, demo_data, browser, tmp_path
 ):
-    """Item 3: the GT / EST labels and the labelled error line are in the scene; the GT toggle
+    """The GT / EST labels and the labelled error line are in the scene; the GT toggle
     hides the GT object, "GT drawn as" wireframe draws it so; a selection change frames the
     camera until the user moves it, then keeps it; "Frame the grasp" moves it."""
     page = _open(browser, demo_server)
@@ -565,7 +565,7 @@ def test_view_toggles_legend_error_line_wireframe_and_camera(
 def test_replay_quarter_speed_phase_marks_story_and_stale_outcome(
     demo_server, demo_data, browser, tmp_path
 ):
-    """Items 4 and 5: 0.25x by default; "Pause on first contact" stops the replay at the touch;
+    """0.25x by default; "Pause on first contact" stops the replay at the touch;
     the timeline's phase strip lists the phases and "next phase" jumps; the panel states what
     happened with numbers; a grasp change marks the outcome as the previous grasp's."""
     sel = _default_selection(demo_data, gripper=GRIPPER)
@@ -630,7 +630,7 @@ def test_replay_quarter_speed_phase_marks_story_and_stale_outcome(
 def test_overlay_turns_gt_translucent_with_a_colour_bar_in_the_view(
     demo_server, demo_data, browser, tmp_path
 ):
-    """Items 3 and 4: a reconstruction overlay shows with its colour bar beside the object and
+    """A reconstruction overlay shows with its colour bar beside the object and
     the GT object turns translucent by itself (a shrunk reconstruction stays visible)."""
     page = _open(browser, demo_server)
     try:
@@ -658,7 +658,7 @@ def test_overlay_turns_gt_translucent_with_a_colour_bar_in_the_view(
 
 
 def test_charts_open_expanded_and_answer_without_console_errors(demo_server, browser, tmp_path):
-    """Item 6, at both window sizes: the charts panel opens expanded with S_est against each
+    """At both window sizes: the charts panel opens expanded with S_est against each
     pose error (six panels, rho to 2 decimals) from every known row, and the page logs no
     console error."""
     for w, h in VIEWPORTS:
@@ -700,7 +700,7 @@ def test_charts_open_expanded_and_answer_without_console_errors(demo_server, bro
 
 
 def test_export_downloads_a_zip_that_plays_from_disk(demo_server, demo_data, browser, tmp_path):
-    """Item 7: Export replay sends a zip to the browser; its replay.html plays from disk
+    """Export replay sends a zip to the browser; its replay.html plays from disk
     (file://, no server)."""
     import zipfile
 
@@ -744,7 +744,7 @@ def test_export_downloads_a_zip_that_plays_from_disk(demo_server, demo_data, bro
 
 
 def test_a_tab_closing_mid_evaluation_logs_one_info_line(demo_server, demo_data, browser):
-    """Item 8: a page that closes while its selection's outcomes are computed in the
+    """A page that closes while its selection's outcomes are computed in the
     background stops that evaluation with one info line in the server log, no traceback."""
     from app.view.panels.selection import image_label
 
@@ -883,7 +883,7 @@ def test_what_if_mode_and_the_tolerance_sweep_curve(demo_server, demo_data, brow
 
 
 def test_the_demo_charts_fill_from_the_background_results(demo_server, browser, tmp_path):
-    """Item 2: the demo's gt->gt results computed once in the background (at this server's
+    """The demo's gt->gt results computed once in the background (at this server's
     first start on a fresh cache: the charts say how far along it is) fill every chart of the
     first view: six rho panels over at least 3 points each, without evaluating by hand."""
     page = browser.new_page()

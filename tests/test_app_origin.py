@@ -1,4 +1,4 @@
-"""The inspector refuses WebSockets from other sites' pages (issue 16, item 4).
+"""The inspector refuses WebSockets from other sites' pages.
 
 A real server on the real slice and a real WebSocket client (the ``websockets`` library viser
 runs on), speaking viser's subprotocol, with and without a foreign ``Origin``.

@@ -696,7 +696,7 @@ class _Camera:
 
 
 def test_view_toggles_styles_and_the_error_line(data, pool) -> None:
-    """Issue 14 item 3: each part hides and shows; the GT object is drawn as asked, and
+    """Each part hides and shows; the GT object is drawn as asked, and
     translucent by itself while an overlay is on; a labelled line joins GT and estimate."""
     import trimesh
 
@@ -777,7 +777,7 @@ def test_camera_frames_each_selection_until_the_user_moves_it(data, pool) -> Non
 
 
 def test_outcome_panel_explains_with_numbers_and_a_stale_outcome_is_marked(data, pool) -> None:
-    """Issue 14 item 5: after a trial the panel states the first touch and the object's motion
+    """After a trial the panel states the first touch and the object's motion
     per phase from the trial's own frames; a collision names its penetrating part and depth and
     marks the point in 3D; changing the grasp marks the shown outcome as the previous one's."""
     s = _session(data, pool)
@@ -836,7 +836,7 @@ def test_outcome_panel_explains_with_numbers_and_a_stale_outcome_is_marked(data,
 
 
 def test_replay_defaults_to_quarter_speed_steps_phases_and_pauses_on_contact(data, pool) -> None:
-    """Issue 14 item 4: 0.25x by default; previous / next phase jump to phase starts; with
+    """0.25x by default; previous / next phase jump to phase starts; with
     "Pause on first contact" the replay stops at the first frame where the gripper touches."""
     from app.view.replay import phase_starts
 
@@ -881,7 +881,7 @@ def _shows_the_effect(s: ClientSession) -> None:
 def test_pages_open_on_grasps_that_hold_at_gt_and_fail_at_the_estimate(
     tmp_path, monkeypatch, pool, ycbv_dir, grippers_dir
 ) -> None:
-    """Issue 14 item 2 on the real slice with GDRNPP and nothing known yet: the scout evaluates
+    """On the real slice with GDRNPP and nothing known yet: the scout evaluates
     likely selections in the background; an untouched page moves to what it finds, a page whose
     user chose something stays; a new page opens there; the evaluations stay in the cache."""
     from app.model.first_view import first_view_scout, interesting_selection
@@ -925,7 +925,7 @@ def test_pages_open_on_grasps_that_hold_at_gt_and_fail_at_the_estimate(
 
 
 def test_outcomes_fill_in_the_background_and_an_empty_filter_says_why(data, pool) -> None:
-    """Issue 14 item 2: the selection's unknown outcomes are computed without a click (progress
+    """The selection's unknown outcomes are computed without a click (progress
     in the Evaluate folder); an empty filter says why and what to do."""
     s = _session(data, pool)
     try:
@@ -957,7 +957,7 @@ def test_outcomes_fill_in_the_background_and_an_empty_filter_says_why(data, pool
 
 
 def test_charts_answer_from_every_known_row(data, pool) -> None:
-    """Issue 14 item 6: with known rows (the shared cache, every evaluation of the server) the
+    """With known rows (the shared cache, every evaluation of the server) the
     charts show S_est against each of the six errors for every known instance of the gripper,
     the selection ringed; the worst cases are ranked by S_est; bars have axis titles; numbers
     carry 2 decimals."""

@@ -1,4 +1,4 @@
-"""The benchmarks' table functions on tiny hand-made inputs (issue 15, items 3 and 5)."""
+"""The benchmarks' table functions on tiny hand-made inputs."""
 
 from __future__ import annotations
 
@@ -60,8 +60,7 @@ def test_trial_throughput_table_without_the_floor() -> None:
 
 def test_trial_profile_splits_a_real_trial_and_restores_pybullet(capsys, monkeypatch, tmp_path):
     """The profiled run gives the plain run's outcomes, its buckets add up to less than its
-    wall time, pybullet is unwrapped afterwards, and the report names the target (issue 15,
-    item 2)."""
+    wall time, pybullet is unwrapped afterwards, and the report names the target."""
     import pybullet as pb
 
     monkeypatch.setenv("GRASPBENCH_CACHE", str(tmp_path / "gbcache"))
@@ -79,7 +78,7 @@ def test_trial_profile_splits_a_real_trial_and_restores_pybullet(capsys, monkeyp
 
 
 def test_wsg_creep_measures_the_close_and_its_second_half() -> None:
-    """Issue 15, item 5: the object's motion over the close and its second half, from frames."""
+    """The object's motion over the close and its second half, from frames."""
     import numpy as np
 
     from graspbench_core.trial import TrialFrame
@@ -98,7 +97,7 @@ def test_wsg_creep_measures_the_close_and_its_second_half() -> None:
 
 
 def test_contact_variants_summary_counts_floors_agreement_and_robust_grasps() -> None:
-    """Issue 15, item 5: ``contact_variants.summary`` on a hand-made pair (4 grasps)."""
+    """``contact_variants.summary`` on a hand-made pair (4 grasps)."""
     cv = _load("contact_variants")
     s, f = "success", "slipped"
     pair = {

@@ -510,7 +510,7 @@ def test_cli_data_check_and_output_folder_errors(
     assert "Traceback" not in err
 
 
-# ------------------------------------------------- units and rotations (issue 16, item 6)
+# ------------------------------------------------- units and rotations
 
 
 def _in_metres(src: Path, dst: Path) -> Path:

@@ -1,5 +1,5 @@
-"""Every CLI error is one line naming the file: malformed inputs a user can pass (issue 16,
-items 7 and 9), on the real slice and the real gripper models."""
+"""Every CLI error is one line naming the file: malformed inputs a user can pass, on the real
+slice and the real gripper models."""
 
 from __future__ import annotations
 
@@ -83,7 +83,7 @@ def test_trial_with_a_corrupt_npz(
     _one_line_error(capsys, str(bad))
 
 
-# ------------------------------------------------------------- the store's files (item 9)
+# ------------------------------------------------------------- the store's files
 
 
 @pytest.fixture(scope="module")
@@ -171,7 +171,7 @@ def test_a_second_run_on_the_same_store_refuses_and_a_dead_holder_frees_it(
     assert main(["run", str(store_copy / "e.toml"), "--executor", "serial"]) == 0
 
 
-# ------------------------------------------------------------------ output paths (item 9)
+# ------------------------------------------------------------------ output paths
 
 
 def test_trial_record_into_a_missing_folder_is_created_first(

@@ -378,7 +378,7 @@ def test_library_only_experiment(workdir: Path) -> None:
 def test_bad_trial_values_fail_at_load_naming_file_line_and_key(
     workdir: Path, monkeypatch: pytest.MonkeyPatch, edit: str, key: str, message: str
 ) -> None:
-    """Issue 16, item 8: with the real TrialSettings, before any store exists."""
+    """With the real TrialSettings, before any store exists."""
     monkeypatch.undo()
     path = write(workdir, **{"time_step_s = 0.004166\nsolver_iterations = 50": edit})
     with pytest.raises(ConfigError) as err:

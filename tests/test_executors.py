@@ -72,7 +72,7 @@ def test_unknown_executor() -> None:
         run_tasks(square_or_fail, [1], executor="dask")  # type: ignore[arg-type]
 
 
-# ----------------------------------------------------------------- resources (issue 16, item 1)
+# ----------------------------------------------------------------- resources
 
 
 def test_worker_count_is_capped_by_the_work_and_the_machine(monkeypatch) -> None:
@@ -116,7 +116,7 @@ def test_no_pool_for_zero_tasks(monkeypatch) -> None:
     assert started == []
 
 
-# ----------------------------------------------------- orphaned workers (issue 16, item 2)
+# ----------------------------------------------------- orphaned workers
 
 _ORPHAN_SCRIPT = """
 import multiprocessing.resource_tracker as rt, sys, time
@@ -187,7 +187,7 @@ with ray_session(workers=2, temp_dir=Path({tmp!r})):
 
 
 def test_local_ray_processes_exit_when_the_driver_is_killed(tmp_path: Path) -> None:
-    """The Ray executor's side of item 2: Ray's own fate sharing ends a local instance."""
+    """The Ray executor's side of orphaned workers: Ray's own fate sharing ends a local instance."""
     pytest.importorskip("ray")
     import os
     import signal

@@ -425,7 +425,7 @@ def test_single_metric_scatter_highlights_the_selected_instance(rows: pd.DataFra
 
 
 def test_approximate_gripper_models_are_labelled_in_the_figures() -> None:
-    """A generated gripper model is never shown as the real one (issue 3, gripper_model_source)."""
+    """A generated gripper model is never shown as the real one (gripper_model_source)."""
     from graspbench_core.figures import gripper_labels
 
     records = [

@@ -1,4 +1,4 @@
-"""Fuzzing every reader a user can feed (issue 16, item 10): byte edits and truncations of real
+"""Fuzzing every reader a user can feed: byte edits and truncations of real
 files give either a result or one of the project's clean errors naming the file, never a
 traceback, and no reader leaves a file behind."""
 

@@ -1,4 +1,4 @@
-"""How far collision hulls stand from the mesh, and capped hulls (issue 15, item 2)."""
+"""How far collision hulls stand from the mesh, and capped hulls."""
 
 from __future__ import annotations
 

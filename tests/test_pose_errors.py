@@ -225,7 +225,7 @@ def test_cli_bad_input_is_a_clear_error(tmp_path: Path, ycbv_dir: Path, capsys) 
 def test_cli_out_is_atomic_on_a_full_disk(
     tmp_path: Path, ycbv_dir: Path, shared_data: Path, capsys, monkeypatch, suffix: str
 ) -> None:
-    """Issue 16, item 5: a disk that fills up mid-write leaves the earlier table in place."""
+    """A disk that fills up mid-write leaves the earlier table in place."""
     import errno
 
     out = tmp_path / f"errors{suffix}"

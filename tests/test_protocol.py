@@ -1,4 +1,4 @@
-"""The protocol as the paper defines it (issue 12): candidates, labels, missed detections, mass.
+"""The protocol as the paper defines it: candidates, labels, missed detections, mass.
 
 Real grippers and real YCB-V meshes, annotations and estimates from ../shared/data.
 """

@@ -1,4 +1,4 @@
-"""The runner on a real multi-node Ray cluster on this machine (issue 16, item 11).
+"""The runner on a real multi-node Ray cluster on this machine.
 
 ``ray.cluster_utils.Cluster`` starts a head node (no CPUs: it only hosts the driver's
 services) and two worker nodes (one CPU each, their own raylets, object stores and worker

@@ -1,4 +1,4 @@
-"""Issue 15, item 4: knife-edge grasps flagged in the library stage (``robust = False``).
+"""Knife-edge grasps flagged in the library stage (``robust = False``).
 
 A library success is run again shifted along its closing axis and turned about its approach
 axis (``TrialSettings.robust_shift_m`` / ``robust_turn_deg``); a grasp whose outcome changes is

@@ -164,7 +164,7 @@ def test_bad_config_fails_before_work(tmp_path: Path, shared_data: Path) -> None
 def test_a_complete_store_starts_no_worker(
     serial_store: Path, shared_data: Path, monkeypatch
 ) -> None:
-    """Issue 16, item 1: rerunning a finished experiment with --workers 3 starts no process."""
+    """Rerunning a finished experiment with --workers 3 starts no process."""
     from .executor_tasks import record_spawned_workers
 
     started = record_spawned_workers(monkeypatch)
@@ -200,7 +200,7 @@ def _flip_byte(path: Path, where: float = 0.5) -> None:
 def test_a_damaged_candidate_file_is_moved_aside_and_sampled_again(
     serial_store: Path, tmp_path: Path, shared_data: Path, caplog, damage
 ) -> None:
-    """Issue 16, item 3: the library is done, the evaluations are not, its cached candidate file
+    """The library is done, the evaluations are not, its cached candidate file
     is damaged: the rerun names it, moves it aside, samples it again and loses nothing."""
     cfg = load_config(_config(tmp_path, shared_data, store="damaged"))
     with pytest.raises(_StopAfterFirstEvalError):

@@ -569,7 +569,7 @@ def test_runner_reuses_a_cached_candidate_set_only_for_the_same_gripper_model(
         runner._grasps(task(None), mesh)
 
 
-# --------------------------------------------- verified candidate files (issue 16, items 3, 7)
+# --------------------------------------------- verified candidate files
 
 
 @pytest.fixture(scope="module")

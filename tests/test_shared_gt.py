@@ -1,4 +1,4 @@
-"""Issue 15, item 1: the gt stage run once per (instance, gripper, library) and shared.
+"""The gt stage run once per (instance, gripper, library) and shared.
 
 On the real slice with three estimators (GDRNPP, ZS6D and a second reading of GDRNPP's file),
 the shared run must store exactly the rows of the unshared one (wall times apart), also when it

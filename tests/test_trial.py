@@ -522,9 +522,8 @@ def test_concurrent_decompositions_of_one_mesh_in_threads_agree(tmp_path, monkey
 
 def test_staged_near_query_gives_the_same_trials_as_one_wide_query(ycbv_dir, grippers_dir):
     """``near_query="staged"`` (1 cm, 5 cm, then ``far_from_object_m``) is an exact speed-up:
-    the same outcome, phase, steps, motion and reason as the single 0.5 m query (issue 15,
-    item 2), on real candidates and on targets that only the 5 cm, the 0.5 m or no query
-    reaches."""
+    the same outcome, phase, steps, motion and reason as the single 0.5 m query, on real
+    candidates and on targets that only the 5 cm, the 0.5 m or no query reaches."""
     from graspbench_core.trial import NEAR_QUERY_RADII_M
 
     mug = load_object_mesh(ycbv_dir / "models" / "obj_000014.ply")
@@ -555,7 +554,7 @@ def test_staged_near_query_gives_the_same_trials_as_one_wide_query(ycbv_dir, gri
 def test_a_can_sliding_in_a_three_finger_hand_is_judged_at_the_end_as_the_reference_does(
     ycbv_dir, grippers_dir
 ):
-    """Issue 15, item 3: the Robotiq 3F lets the tuna can slide ~30 mm during the lift, one
+    """The Robotiq 3F lets the tuna can slide ~30 mm during the lift, one
     finger losing it for a moment, and holds it again by the end. The reference protocol
     (judged only at the end) says ``success``; the fast one used to stop at the first moment
     under two fingers (``early_drop="fewer_than_two_fingers"``) and say ``slipped``. It now
