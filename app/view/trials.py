@@ -205,6 +205,10 @@ class TrialController:
         # every phase on the timeline, even when the replay paused (first contact) before the
         # trial had simulated them
         self.trial_panel.show_phases(phase_starts(frames), len(frames), max(self.player.index, 0))
+        # the 3D mark before the label: a finished label means the whole outcome is shown
+        if story.penetration is not None:
+            part, point_w, depth_m = story.penetration
+            self.view.set_penetration(point_w, f"{part}: {depth_m * 1e3:.1f} mm deep")
         reason = story_reason(story, out.outcome)
         self.trial_panel.finished(
             out.outcome,
@@ -214,9 +218,6 @@ class TrialController:
             whole_lift=whole_lift,
             story=story_markdown(story),
         )
-        if story.penetration is not None:
-            part, point_w, depth_m = story.penetration
-            self.view.set_penetration(point_w, f"{part}: {depth_m * 1e3:.1f} mm deep")
         with self._lock:
             self.model.record_click(r, out.outcome)
             self.trial_history.append((r, out.outcome))
