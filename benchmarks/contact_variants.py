@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 import pybullet as pb
 
+import graspbench_core.physics_world as world_module
 import graspbench_core.trial as trial_module
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling ycbv_slice
@@ -54,7 +55,8 @@ from ycbv_slice import DATA, sample_pair
 from graspbench_core.grippers.pybullet_model import GripperModel
 from graspbench_core.physics_world import PhysicsWorld
 from graspbench_core.protocol import perturbed_poses
-from graspbench_core.trial import TrialSettings, reference_settings, run_trial
+from graspbench_core.trial import run_trial
+from graspbench_core.trial_settings import TrialSettings, reference_settings
 
 VARIANTS = ("object_anchor", "soft_pads", "position_close", "rest_hold")
 SHIFT_M = 1e-6
@@ -123,7 +125,8 @@ def applied(variant: str | None, *, stiffness: float, damping: float) -> Iterato
         saved_close(self)
         self._rest = {"q": [], "held": False}  # a fresh gripper per reference trial
 
-    trial_module.PhysicsWorld = VariantWorld
+    # the trial builds reference worlds itself and fast ones through the world cache
+    trial_module.PhysicsWorld = world_module.PhysicsWorld = VariantWorld
     if variant == "position_close":
         GripperModel.drive_close = position_close
     if variant == "rest_hold":
@@ -132,7 +135,7 @@ def applied(variant: str | None, *, stiffness: float, damping: float) -> Iterato
     try:
         yield
     finally:
-        trial_module.PhysicsWorld = saved_world
+        trial_module.PhysicsWorld = world_module.PhysicsWorld = saved_world
         GripperModel.drive_close = saved_close
         GripperModel.slave_followers = saved_slave
 

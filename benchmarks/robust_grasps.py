@@ -30,7 +30,7 @@ from graspbench_core.metrics import robust_share_table, s_est_readings
 from graspbench_core.runner import run_experiment
 from graspbench_core.statistics import bootstrap_mean_ci
 from graspbench_core.store import ResultsStore
-from graspbench_core.trial import TrialSettings
+from graspbench_core.trial_settings import TrialSettings
 
 ESTIMATORS = REAL_ESTIMATORS
 

@@ -54,8 +54,9 @@ from graspbench_core.hull_fit import (
     read_hulls,
 )
 from graspbench_core.meshes import load_object_mesh
-from graspbench_core.physics_world import convex_decomposition
-from graspbench_core.trial import TrialSettings, get_world, run_trial
+from graspbench_core.physics_world import convex_decomposition, get_world
+from graspbench_core.trial import run_trial
+from graspbench_core.trial_settings import TrialSettings
 
 TARGET_TRIALS_PER_S = 20.0
 """The fast trial at >= 20 trials/s/core over the nine real grippers."""
@@ -119,7 +120,7 @@ def profile_pair(oid: int, name: str, n: int, grippers_dir: Path) -> dict[str, A
         return {"obj": oid, "gripper": name, "skipped": pair}
     mesh, spec, grasps = pair
     settings = TrialSettings()
-    get_world(mesh, spec, settings)  # built once per worker, not part of a trial
+    get_world(mesh, spec, settings.physics)  # built once per worker, not part of a trial
     plain: collections.Counter[str] = collections.Counter()
     prof = _Profiler(settings)
     outcomes: list[tuple[str, str]] = []

@@ -43,7 +43,8 @@ from ycbv_slice import DATA, sample_pair, ycbv_mesh_path
 from graspbench_core.grippers import GRIPPER_NAMES
 from graspbench_core.meshes import load_object_mesh
 from graspbench_core.physics_world import convex_decomposition
-from graspbench_core.trial import TrialSettings, reference_settings, run_trial
+from graspbench_core.trial import run_trial
+from graspbench_core.trial_settings import TrialSettings, reference_settings
 
 TARGET_RATIO = 5.0
 TARGET_AGREEMENT = 0.97

@@ -46,8 +46,9 @@ from ycbv_slice import DATA, sample_pair, ycbv_mesh_path
 
 from graspbench_core.grippers import GRIPPER_NAMES
 from graspbench_core.meshes import load_object_mesh
-from graspbench_core.physics_world import convex_decomposition
-from graspbench_core.trial import TrialSettings, get_world, reference_settings, run_trial
+from graspbench_core.physics_world import convex_decomposition, get_world
+from graspbench_core.trial import run_trial
+from graspbench_core.trial_settings import TrialSettings, reference_settings
 
 
 def parse_set(items: list[str]) -> dict[str, Any]:
@@ -89,7 +90,7 @@ def run_pair(
     base = TrialSettings(**base_overrides)
     variant = dataclasses.replace(base, **overrides)
     for s in (base, variant):  # worlds are built once per worker, not part of a trial
-        get_world(mesh, spec, s)
+        get_world(mesh, spec, s.physics)
     floor_settings = reference_settings(base) if floor == "reference" else base
     walls = collections.Counter()
     keys: dict[str, list[tuple]] = {"base": [], "variant": [], "floor": [], "floor_shifted": []}

@@ -26,7 +26,9 @@ from contact_variants import VARIANTS, applied
 
 from graspbench_core.grippers import get_gripper
 from graspbench_core.transforms import make_transform
-from graspbench_core.trial import TrialFrame, TrialSettings, reference_settings, run_trial
+from graspbench_core.trial import run_trial
+from graspbench_core.trial_recording import TrialFrame
+from graspbench_core.trial_settings import TrialSettings, reference_settings
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 R_DOWN = np.diag([1.0, -1.0, -1.0])

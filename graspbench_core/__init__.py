@@ -3,13 +3,20 @@
 The public API a library user needs, re-exported here (imported lazily on first access, so
 ``import graspbench_core`` and the command line stay free of PyBullet until a trial runs)::
 
-    from graspbench_core import get_gripper, sample_antipodal_grasps, run_trial, TrialSettings
+    import numpy as np
+
+    from graspbench_core import get_gripper, load_object_mesh, run_trial, sample_antipodal_grasps
 
     spec = get_gripper("franka")
-    grasps = sample_antipodal_grasps("obj_000002.ply", spec, n_candidates=100)
+    mesh = load_object_mesh("obj_000002.ply")  # a BOP model (mm), returned in metres
+    grasps = sample_antipodal_grasps(mesh, spec, n_candidates=100)
+    T_w2o = np.eye(4)  # the object at its canonical pose in the world (gravity -z)
     result = run_trial(spec, mesh, T_w2o, T_w2o @ grasps.T_o2g[0], grasps.width_m[0])
+    print(result.outcome, result.reason)
 
 - one trial: :func:`run_trial`, :class:`TrialSettings`, :class:`TrialResult`
+- object meshes and BOP data: :func:`load_object_mesh`, :class:`BopDataset`,
+  :func:`read_results`, :func:`match_estimates`
 - grasps and grippers: :class:`GraspSet`, :func:`sample_antipodal_grasps`, :func:`get_gripper`,
   :class:`GripperSpec`
 - the protocol's plans and rows: :func:`library_trials`, :func:`gt_trials`, :func:`est_trials`,
@@ -19,9 +26,11 @@ The public API a library user needs, re-exported here (imported lazily on first 
 - how far one grasp tolerates an error: :func:`tolerance_sweep`, :func:`axis_error`,
   :class:`ToleranceSweep`
 - experiments: :func:`load_config`, :func:`run_experiment`, :class:`ResultsStore`
-- pose errors (BOP toolkit definitions): :func:`compute_pose_errors`, :func:`te`, :func:`re`,
-  :func:`add`, :func:`adi`, :func:`mssd`, :func:`mspd`, :class:`PoseErrors`
-- statistics over instances: :func:`paired_comparison`, :func:`bootstrap_mean_ci`
+- pose errors (BOP toolkit definitions): :func:`compute_pose_errors`, :class:`ModelErrorContext`,
+  :func:`te`, :func:`re`, :func:`add`, :func:`adi`, :func:`mssd`, :func:`mspd`,
+  :class:`PoseErrors`
+- metrics and statistics over instances: :func:`s_est_table`, :func:`s_est_ci_table`,
+  :func:`paired_comparison`, :func:`bootstrap_mean_ci`
 """
 
 from __future__ import annotations
@@ -33,10 +42,16 @@ from .lazy import lazy_exports
 __version__ = "0.1.0"
 
 if TYPE_CHECKING:
+    from .bop import BopDataset as BopDataset
+    from .bop import match_estimates as match_estimates
+    from .bop import read_results as read_results
     from .config import load_config as load_config
     from .grasps import GraspSet as GraspSet
     from .grippers import GripperSpec as GripperSpec
     from .grippers import get_gripper as get_gripper
+    from .meshes import load_object_mesh as load_object_mesh
+    from .metrics import s_est_table as s_est_table
+    from .pose_errors import ModelErrorContext as ModelErrorContext
     from .pose_errors import PoseErrors as PoseErrors
     from .pose_errors import add as add
     from .pose_errors import adi as adi
@@ -55,19 +70,26 @@ if TYPE_CHECKING:
     from .stages import library_stage as library_stage
     from .statistics import bootstrap_mean_ci as bootstrap_mean_ci
     from .statistics import paired_comparison as paired_comparison
+    from .statistics import s_est_ci_table as s_est_ci_table
     from .store import ResultsStore as ResultsStore
     from .tolerance import ToleranceSweep as ToleranceSweep
     from .tolerance import axis_error as axis_error
     from .tolerance import tolerance_sweep as tolerance_sweep
     from .trial import TrialResult as TrialResult
-    from .trial import TrialSettings as TrialSettings
     from .trial import run_trial as run_trial
+    from .trial_settings import TrialSettings as TrialSettings
 
 _WHERE = {
+    "BopDataset": "bop",
+    "match_estimates": "bop",
+    "read_results": "bop",
     "load_config": "config",
     "GraspSet": "grasps",
     "GripperSpec": "grippers",
     "get_gripper": "grippers",
+    "load_object_mesh": "meshes",
+    "s_est_table": "metrics",
+    "ModelErrorContext": "pose_errors",
     "PoseErrors": "pose_errors",
     "add": "pose_errors",
     "adi": "pose_errors",
@@ -82,16 +104,17 @@ _WHERE = {
     "trial_row": "protocol",
     "run_experiment": "runner",
     "sample_antipodal_grasps": "sampling",
-    "bootstrap_mean_ci": "statistics",
-    "paired_comparison": "statistics",
     "evaluation_stage": "stages",
     "library_stage": "stages",
+    "bootstrap_mean_ci": "statistics",
+    "paired_comparison": "statistics",
+    "s_est_ci_table": "statistics",
     "ResultsStore": "store",
     "ToleranceSweep": "tolerance",
     "axis_error": "tolerance",
     "tolerance_sweep": "tolerance",
     "TrialResult": "trial",
-    "TrialSettings": "trial",
+    "TrialSettings": "trial_settings",
     "run_trial": "trial",
 }
 

@@ -350,16 +350,14 @@ def _find_mesh(folder: Path, obj_id: int) -> Path | None:
 
 
 def _known_trial_settings() -> dict[str, object] | None:
-    """Field name -> default of the trial's settings dataclass, or None when not available."""
+    """Field name -> default of :class:`~graspbench_core.trial_settings.TrialSettings` (imported
+    here, not at the top: it brings in PyBullet), or None when it cannot be imported."""
     try:
-        from . import trial  # optional: the trial module may not exist yet
-    except Exception as exc:  # a broken trial module must not hide config errors
+        from .trial_settings import TrialSettings
+    except Exception as exc:  # a broken physics install must not hide config errors
         log.debug("trial settings not checked: %s", exc)
         return None
-    settings = getattr(trial, "TrialSettings", None)
-    if settings is None or not dataclasses.is_dataclass(settings):
-        return None
-    return {f.name: f.default for f in dataclasses.fields(settings)}
+    return {f.name: f.default for f in dataclasses.fields(TrialSettings)}
 
 
 def _coerce_trial_value(
@@ -630,7 +628,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
 def _check_trial_settings(overrides: list[tuple[str, TrialValue]], ld: _Loader) -> None:
     """Build the trial settings once, so a bad value fails here naming its key, not in a task."""
     try:
-        from .trial import TrialSettings
+        from .trial_settings import TrialSettings
     except Exception as exc:  # a broken trial module must not hide config errors
         log.debug("trial settings not checked: %s", exc)
         return

@@ -25,9 +25,11 @@ import os
 import sys
 import tempfile
 import threading
+from collections import OrderedDict
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pybullet as pb
@@ -38,11 +40,18 @@ from .atomic import atomic_write_text
 from .cache import cache_dir
 from .grippers import GripperSpec
 from .grippers.pybullet_model import GripperModel, load_gripper
-from .meshes import mesh_content_hash
+from .meshes import mesh_content_hash, mesh_name
 from .tolerances import tol
 from .transforms import make_transform, matrix_to_quat_xyzw, quat_xyzw_to_matrix
 
-__all__ = ["PhysicsParams", "PhysicsWorld", "convex_decomposition", "refit_hulls"]
+__all__ = [
+    "PhysicsParams",
+    "PhysicsWorld",
+    "clear_world_cache",
+    "convex_decomposition",
+    "get_world",
+    "refit_hulls",
+]
 
 log = logging.getLogger(__name__)
 
@@ -233,8 +242,8 @@ def _write_obj_hulls(path: Path, hulls: list[trimesh.Trimesh]) -> None:
 @dataclass(frozen=True)
 class PhysicsParams:
     """Engine and object parameters a world is built with (part of its identity). The defaults
-    are the protocol's (PROTOCOL.md, "One trial"); :class:`~graspbench_core.trial.TrialSettings`
-    takes its physics defaults from here."""
+    are the protocol's (PROTOCOL.md, "One trial");
+    :class:`~graspbench_core.trial_settings.TrialSettings` takes its physics defaults from here."""
 
     time_step_s: float = 1.0 / 240.0
     """Physics time step (s)."""
@@ -386,3 +395,60 @@ class PhysicsWorld:
                 pb.disconnect(self.client)
         except Exception:
             pass
+
+
+# ---------------------------------------------------------------------------------------------
+# World cache: one world per (object mesh, gripper model, physics parameters) per thread
+# ---------------------------------------------------------------------------------------------
+
+_LOCAL = threading.local()
+"""Per-thread world caches: a world (a PyBullet client) is used by one thread at a time, so the
+inspector's thread workers each keep their own, and a worker process has one thread."""
+_MAX_WORLDS = 4
+
+
+def _worlds() -> OrderedDict[tuple[Any, ...], PhysicsWorld]:
+    cache = getattr(_LOCAL, "worlds", None)
+    if cache is None:
+        cache = _LOCAL.worlds = OrderedDict()
+    return cache
+
+
+def _world_key(mesh: trimesh.Trimesh, gripper: GripperSpec, params: PhysicsParams) -> tuple:
+    return (
+        mesh_content_hash(mesh),
+        gripper.name,
+        gripper.urdf_path,
+        gripper.model_source,
+        gripper.T_g2base_flat,
+        params,
+    )
+
+
+def get_world(
+    mesh: trimesh.Trimesh, gripper: GripperSpec, params: PhysicsParams | None = None
+) -> PhysicsWorld:
+    """The cached world of (``mesh``, ``gripper``) for the physics ``params`` in this thread
+    (built on first use; the cache is per thread, keyed by mesh content, gripper model and
+    physics; ``TrialSettings.physics`` gives a trial's params)."""
+    params = params or PhysicsParams()
+    key = _world_key(mesh, gripper, params)
+    worlds = _worlds()
+    world = worlds.get(key)
+    if world is not None and world.client >= 0:
+        worlds.move_to_end(key)
+        return world
+    world = PhysicsWorld(mesh, gripper, params, name=mesh_name(mesh))
+    worlds[key] = world
+    while len(worlds) > _MAX_WORLDS:
+        _, old = worlds.popitem(last=False)
+        old.close()
+    return world
+
+
+def clear_world_cache() -> None:
+    """Disconnect every cached world of this thread."""
+    worlds = _worlds()
+    while worlds:
+        _, w = worlds.popitem()
+        w.close()

@@ -18,13 +18,16 @@ the store is never recomputed, so rerunning the same command resumes a run that 
 GT instances without an estimate (missed by the estimator) are counted in the summary as
 ``missed``; with ``[evaluation] missing = "fail"`` (the default) they are evaluation tasks whose
 gt rows are run and whose ``G_gt`` grasps get ``outcome="missed"`` est rows (S_est 0).
+
+This module schedules: it splits tasks into parts, sends them to the executor and writes what
+comes back. The task values and their planning are :mod:`graspbench_core.tasks`; what a worker
+does with a part is :mod:`graspbench_core.task_execution`.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
-import dataclasses
 import functools
 import logging
 import time
@@ -33,101 +36,37 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
-from numpy.typing import NDArray
 
-from .bop import BopDataset, match_estimates, read_results
-from .bop.dataset import Instance
+from .bop import BopDataset
 from .config import ExperimentConfig, config_hash
 from .executors import ExecutorName, process_session, ray_session, run_tasks
-from .grasps import read_cached_candidates, reuse_problem, store_candidates_path
-from .pose_errors import ModelErrorContext, compute_pose_errors
-from .protocol import EvalStep, RowContext, candidate_seed, instance_task_id, settings_hash
-from .results_schema import POSE_ERROR_COLUMNS, empty_rows
-from .store import ResultsStore, library_task_id
+from .grasps import read_cached_candidates
+from .results_schema import empty_rows
+from .store import ResultsStore
+from .task_execution import (
+    TaskOutput,
+    TaskPart,
+    execute_part,
+    restamp_rows,
+    sample_task_grasps,
+    warm_worker,
+)
+from .tasks import (
+    EvalTask,
+    LibraryTask,
+    gt_share_key,
+    instance_counts,
+    library_successes,
+    library_task_of,
+    match_instances,
+    plan_eval_tasks,
+    plan_library_tasks,
+)
 
-__all__ = [
-    "EvalTask",
-    "LibraryTask",
-    "ProgressEvent",
-    "RunSummary",
-    "execute_task",
-    "plan_library_tasks",
-    "run_experiment",
-]
+__all__ = ["DEFAULT_CHUNK_TRIALS", "ProgressEvent", "RunSummary", "run_experiment"]
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class LibraryTask:
-    """Build the grasp library of one (mesh source, gripper, object)."""
-
-    task_id: str
-    mesh_source: str
-    mesh_path: str
-    obj_id: int
-    gripper: str
-    grippers_dir: str | None
-    n_candidates: int
-    seed: int
-    grasps_path: str
-    """Where the candidate set is cached (``.npz``); reused when present."""
-    trial_overrides: tuple[tuple[str, Any], ...] = ()
-    diameter_mm: float = float("nan")
-    symmetric: bool = False
-    collision_free: bool = False
-    """Sample collision-filtered candidates (the paper does not)."""
-    gt_mesh_path: str = ""
-    """For a reconstruction: the GT mesh, on which every candidate is also executed
-    (``stage="library_on_gt"``); ``""`` for the GT mesh source itself."""
-
-
-@dataclass(frozen=True)
-class EvalTask:
-    """Run one instance's library grasps at the true pose, then the survivors at the estimate."""
-
-    task_id: str
-    condition: str
-    estimator: str
-    mesh_source: str
-    """The mesh the grasps were planned on (whose library is executed)."""
-    est_mesh: str
-    obj_id: int
-    gripper: str
-    grippers_dir: str | None
-    scene_id: int
-    im_id: int
-    inst: int
-    physical_mesh_path: str
-    """The GT mesh: the physical object is always the GT model at its true pose."""
-    T_w2c: tuple[float, ...]
-    T_c2o_gt: tuple[float, ...]
-    T_c2o_est: tuple[float, ...]
-    grasps_path: str
-    grasp_ids: tuple[int, ...]
-    """The library's successful candidates (indices into the candidate set)."""
-    pose_errors: tuple[tuple[str, float], ...]
-    diameter_mm: float
-    symmetric: bool
-    seed: int
-    trial_overrides: tuple[tuple[str, Any], ...] = ()
-    collision_free: bool = False
-    detected: bool = True
-    """False: the estimator missed the instance (``T_c2o_est`` is unused, rows say ``missed``)."""
-    fragile_ids: tuple[int, ...] = ()
-    """The library grasps of ``grasp_ids`` on a knife edge (their rows: ``robust = False``)."""
-
-
-@dataclass(frozen=True)
-class TaskOutput:
-    """What a worker returns for one task."""
-
-    rows: pd.DataFrame
-    n_trials: int
-    trial_wall_s: float
-    """Sum of the trials' own wall times (for the runner's overhead figure)."""
 
 
 @dataclass(frozen=True)
@@ -176,424 +115,6 @@ class RunSummary:
         return self.trials_stored / self.wall_s if self.wall_s > 0 else 0.0
 
 
-# ------------------------------------------------------------------------------- worker side
-
-
-@functools.lru_cache(maxsize=32)
-def _mesh(path: str):
-    from .meshes import load_object_mesh
-
-    return load_object_mesh(path)
-
-
-@functools.lru_cache(maxsize=16)
-def _gripper(name: str, grippers_dir: str | None):
-    from .grippers import get_gripper
-
-    return get_gripper(name, grippers_dir=grippers_dir)
-
-
-def _settings(overrides: tuple[tuple[str, Any], ...]):
-    from dataclasses import replace
-
-    from .trial import TrialSettings
-
-    return replace(TrialSettings(), **dict(overrides))
-
-
-@functools.lru_cache(maxsize=16)
-def _load_grasps(path: str, mtime_ns: int, size: int):
-    """A candidate set read once per worker (every part of a task needs it)."""
-    from .grasps import GraspSet
-
-    return GraspSet.load(path)
-
-
-def _grasps(task: LibraryTask | EvalTask, mesh=None):
-    from .grasps import GraspSet
-    from .meshes import mesh_content_hash
-    from .sampling import NoCandidatesError, sample_antipodal_grasps
-
-    path = Path(task.grasps_path)
-    if path.is_file():
-        st = path.stat()  # the key changes if the file is ever replaced
-        grasps = _load_grasps(str(path), st.st_mtime_ns, st.st_size)
-        spec = _gripper(task.gripper, task.grippers_dir)
-        why = reuse_problem(grasps, spec, collision_free=task.collision_free)
-        if why:
-            raise ValueError(
-                f"{path}: cached candidate set {why}; use another store, or delete the file to "
-                "sample it again"
-            )
-        return grasps
-    if not isinstance(task, LibraryTask):
-        raise FileNotFoundError(f"{path}: candidate set of the library task not found")
-    spec = _gripper(task.gripper, task.grippers_dir)
-    try:
-        grasps = sample_antipodal_grasps(
-            mesh,
-            spec,
-            n_candidates=task.n_candidates,
-            seed=task.seed,
-            mesh_source=task.mesh_path,
-            collision_free=task.collision_free,
-        )
-    except NoCandidatesError as exc:  # S_gen = 0: an empty library, not a failed task
-        log.warning("%s; S_gen counts as 0", exc)
-        grasps = GraspSet(
-            T_o2g=np.zeros((0, 4, 4)),
-            width_m=np.zeros(0),
-            contacts_m=np.zeros((0, 2, 3)),
-            gripper=spec.name,
-            mesh_hash=mesh_content_hash(mesh),
-            seed=task.seed,
-            params=exc.params,
-            counts=exc.counts,
-            mesh_source=task.mesh_path,
-            gripper_model_source=spec.model_source,
-            gripper_urdf_hash=spec.urdf_hash,
-        )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    grasps.save(path)
-    return grasps
-
-
-def _row_context(task: LibraryTask | EvalTask, spec, settings) -> RowContext:
-    """The columns every row of ``task`` shares."""
-    common = dict(
-        task_id=task.task_id,
-        obj_id=task.obj_id,
-        gripper=task.gripper,
-        gripper_model_source=spec.model_source,
-        mesh_source=task.mesh_source,
-        diameter_mm=task.diameter_mm,
-        symmetric=task.symmetric,
-        settings_hash=settings_hash(settings),
-        seed=task.seed,
-        collision_free=task.collision_free,
-        object_mass_kg=settings.object_mass_kg,
-    )
-    if isinstance(task, LibraryTask):
-        return RowContext(**common)
-    return RowContext(
-        **common,
-        condition=task.condition,
-        estimator=task.estimator,
-        est_mesh=task.est_mesh,
-        scene_id=task.scene_id,
-        im_id=task.im_id,
-        inst=task.inst,
-        pose_errors=task.pose_errors,
-        detected=task.detected,
-    )
-
-
-def sample_task_grasps(task: LibraryTask) -> int:
-    """Make sure the task's candidate set exists (sampled and cached); return its size."""
-    return len(_grasps(task, _mesh(task.mesh_path)))
-
-
-def execute_task(
-    task: LibraryTask | EvalTask, ids: tuple[int, ...] | None = None, *, step: EvalStep = "all"
-) -> TaskOutput:
-    """Run one task (or the part ``ids`` of it) in a worker and return its rows.
-
-    ``ids`` are candidate ids for a library task and library grasp ids (a subset of
-    ``task.grasp_ids``) for an evaluation task; by default the whole task. Every trial is
-    independent of the others, so the parts of a task give exactly the rows of the whole.
-    ``step`` (evaluation tasks): see :data:`~graspbench_core.stages.EvalStep`; with ``"est"``,
-    ``ids`` are the ``G_gt`` grasps to execute at the estimate (required). The trials are the
-    stage sequence's (:func:`~graspbench_core.stages.library_stage`,
-    :func:`~graspbench_core.stages.evaluation_stage`), executed here in the worker. The store is
-    written by the runner, never by a worker.
-    """
-    from .stages import evaluation_stage, library_stage, serial_executor
-
-    spec = _gripper(task.gripper, task.grippers_dir)
-    settings = _settings(task.trial_overrides)
-    ctx = _row_context(task, spec, settings)
-    if isinstance(task, LibraryTask):
-        mesh = _mesh(task.mesh_path)
-        grasps = _grasps(task, mesh)
-        meshes = {"planning": mesh}
-        if task.gt_mesh_path:  # a reconstruction's candidates on the actual (GT) object
-            meshes["gt"] = _mesh(task.gt_mesh_path)
-        lib = library_stage(
-            grasps,
-            serial_executor(spec, meshes, settings),
-            settings,
-            ids=ids,
-            on_gt=bool(task.gt_mesh_path),
-        )
-        rows = lib.rows(ctx)
-        results = [*lib.results, *lib.check_results]
-    else:
-        if step == "est" and ids is None:
-            raise ValueError("execute_task(step='est'): the G_gt grasp ids are required")
-        grasps = _grasps(task)
-        T_w2c = np.asarray(task.T_w2c).reshape(4, 4)
-        T_w2o_gt = T_w2c @ np.asarray(task.T_c2o_gt).reshape(4, 4)
-        T_w2o_est = T_w2c @ np.asarray(task.T_c2o_est).reshape(4, 4) if task.detected else None
-        run = evaluation_stage(
-            grasps,
-            (ids or ()) if step == "est" else (task.grasp_ids if ids is None else ids),
-            T_w2o_gt,
-            T_w2o_est,
-            serial_executor(spec, {"gt": _mesh(task.physical_mesh_path)}, settings),
-            step=step,
-        )
-        rows = run.rows(ctx, grasps, task.fragile_ids)
-        results = list(run.results)
-    return TaskOutput(
-        rows=pd.DataFrame(rows) if rows else empty_rows(),
-        n_trials=len(results),
-        trial_wall_s=float(sum(r.wall_time_s for r in results)),
-    )
-
-
-def gt_share_key(task: EvalTask) -> EvalTask:
-    """What the gt run of an evaluation task depends on: the task without its estimate.
-
-    The outcome of a library grasp at the instance's true pose depends on the instance, the
-    gripper, the planning mesh's library and the trial settings, not on the estimator or the
-    condition (``gt->gt`` and ``gt->recon`` share the GT library): evaluation tasks with the same
-    key share one gt run (PROTOCOL.md: "run it once per (instance, gripper, library) and share
-    it").
-    """
-    return dataclasses.replace(
-        task,
-        task_id="",
-        condition="",
-        estimator="",
-        est_mesh="",
-        T_c2o_est=(),
-        pose_errors=(),
-        detected=True,
-    )
-
-
-def restamp_rows(rows: pd.DataFrame, task: EvalTask) -> pd.DataFrame:
-    """``rows`` (trial rows of another task with the same :func:`gt_share_key`) as ``task``'s
-    own: every column the task's :class:`~graspbench_core.protocol.RowContext` sets is replaced
-    by ``task``'s value (task id, condition, estimator, estimate mesh, pose errors, detected)."""
-    spec = _gripper(task.gripper, task.grippers_dir)
-    ctx = _row_context(task, spec, _settings(task.trial_overrides))
-    out = rows.copy()
-    for name, value in ctx.columns().items():
-        out[name] = value
-    return out
-
-
-# ------------------------------------------------------------------------------- planning
-
-
-def _planning_sources(cfg: ExperimentConfig) -> list[str]:
-    """Mesh sources whose libraries the evaluations need (``gt`` always, for ``S_gen``)."""
-    needed = ["gt"] + [e.planned_on for e in cfg.evaluations()]
-    recon = [m.name for m in cfg.mesh_sources if m.name != "gt"]
-    # Every configured reconstruction gets a library too: S_gen per mesh source is a figure.
-    return list(dict.fromkeys(needed + recon))
-
-
-def plan_library_tasks(cfg: ExperimentConfig, dataset: BopDataset) -> list[LibraryTask]:
-    """One library task per (mesh source, gripper, object) of the config."""
-    out = []
-    for source in _planning_sources(cfg):
-        for gripper in cfg.grippers:
-            for obj_id in cfg.objects:
-                info = dataset.info(obj_id)
-                out.append(
-                    LibraryTask(
-                        task_id=library_task_id(mesh_source=source, gripper=gripper, obj_id=obj_id),
-                        mesh_source=source,
-                        mesh_path=str(cfg.mesh_path(source, obj_id)),
-                        obj_id=obj_id,
-                        gripper=gripper,
-                        grippers_dir=str(cfg.gripper_assets) if cfg.gripper_assets else None,
-                        n_candidates=cfg.n_candidates,
-                        seed=candidate_seed(cfg.seed, source, gripper, obj_id),
-                        grasps_path=str(store_candidates_path(cfg.store, source, gripper, obj_id)),
-                        trial_overrides=cfg.task_trial_overrides(obj_id),
-                        diameter_mm=info.diameter_mm,
-                        symmetric=info.is_symmetric,
-                        collision_free=cfg.collision_free,
-                        gt_mesh_path="" if source == "gt" else str(cfg.mesh_path("gt", obj_id)),
-                    )
-                )
-    return out
-
-
-def _flat(T: np.ndarray) -> tuple[float, ...]:
-    return tuple(float(x) for x in np.asarray(T, dtype=np.float64).reshape(16))
-
-
-@dataclass(frozen=True)
-class MatchedInstance:
-    """A GT instance of one evaluation with its matched estimate and pose errors."""
-
-    condition: str
-    estimator: str
-    planned_on: str
-    est_mesh: str
-    instance: Instance
-    T_c2o_est: NDArray[np.float64] | None
-    """None: the estimator missed the instance."""
-    pose_errors: tuple[tuple[str, float], ...]
-
-
-def match_instances(
-    cfg: ExperimentConfig, dataset: BopDataset
-) -> tuple[list[MatchedInstance], int]:
-    """Every (evaluation, GT instance) with an estimate, with its pose errors (no library needed).
-
-    With ``cfg.missing == "fail"`` the instances without an estimate are matches too, with
-    ``T_c2o_est=None`` and NaN pose errors. Returns the matches and the number of
-    (evaluation, instance) pairs without an estimate.
-    """
-    nan_errors = tuple((c, float("nan")) for c in POSE_ERROR_COLUMNS)
-    t0 = time.perf_counter()
-    instances = dataset.instances(obj_ids=cfg.objects)
-    contexts: dict[int, ModelErrorContext] = {}
-    out: list[MatchedInstance] = []
-    missed = 0
-    estimates_cache: dict[str, list] = {}
-    for ev in cfg.evaluations():
-        est_spec = next(e for e in cfg.estimators if e.name == ev.estimator)
-        key = str(est_spec.results)
-        if key not in estimates_cache:
-            estimates_cache[key] = read_results(est_spec.results)
-        for match in match_estimates(instances, estimates_cache[key]):
-            inst = match.instance
-            if match.estimate is None:
-                missed += 1
-                if cfg.missing != "fail":
-                    continue
-                T_c2o_est, pose_errors = None, nan_errors
-            else:
-                if inst.obj_id not in contexts:
-                    contexts[inst.obj_id] = ModelErrorContext(
-                        dataset.model_points(inst.obj_id), dataset.info(inst.obj_id)
-                    )
-                T_c2o_est = match.estimate.T_c2o
-                errs = compute_pose_errors(T_c2o_est, inst.T_c2o_gt, inst.K, contexts[inst.obj_id])
-                pose_errors = tuple(zip(POSE_ERROR_COLUMNS, errs.as_dict().values(), strict=True))
-            out.append(
-                MatchedInstance(
-                    condition=ev.condition,
-                    estimator=ev.estimator,
-                    planned_on=ev.planned_on,
-                    est_mesh=ev.est_mesh,
-                    instance=inst,
-                    T_c2o_est=T_c2o_est,
-                    pose_errors=pose_errors,
-                )
-            )
-    log.info(
-        "matched %d estimates (%d missed) with their pose errors in %.1f s",
-        len(out),
-        missed,
-        time.perf_counter() - t0,
-    )
-    return out, missed
-
-
-def plan_eval_tasks(
-    cfg: ExperimentConfig,
-    dataset: BopDataset,
-    library_successes: dict[tuple[str, str, int], tuple[int, ...]],
-    *,
-    matched: tuple[list[MatchedInstance], int] | None = None,
-    fragile: dict[tuple[str, str, int], tuple[int, ...]] | None = None,
-) -> tuple[list[EvalTask], int]:
-    """Evaluation tasks for every (condition, estimator, gripper, matched GT instance).
-
-    ``library_successes[(mesh_source, gripper, obj_id)]`` are the successful candidate ids;
-    ``matched`` is :func:`match_instances`' answer when already computed; ``fragile`` the
-    library's knife-edge grasps per key (``robust = False`` rows).
-    Returns the tasks and the number of (evaluation, instance) pairs without an estimate.
-    """
-    matches, missed = matched if matched is not None else match_instances(cfg, dataset)
-    grippers_dir = str(cfg.gripper_assets) if cfg.gripper_assets else None
-    tasks: list[EvalTask] = []
-    for m in matches:
-        inst = m.instance
-        info = dataset.info(inst.obj_id)
-        for gripper in cfg.grippers:
-            lib_key = (m.planned_on, gripper, inst.obj_id)
-            tasks.append(
-                EvalTask(
-                    task_id=instance_task_id(m.condition, m.estimator, gripper, inst),
-                    condition=m.condition,
-                    estimator=m.estimator,
-                    mesh_source=m.planned_on,
-                    est_mesh=m.est_mesh,
-                    obj_id=inst.obj_id,
-                    gripper=gripper,
-                    grippers_dir=grippers_dir,
-                    scene_id=inst.scene_id,
-                    im_id=inst.im_id,
-                    inst=inst.inst,
-                    physical_mesh_path=str(cfg.mesh_path("gt", inst.obj_id)),
-                    T_w2c=_flat(inst.T_w2c),
-                    T_c2o_gt=_flat(inst.T_c2o_gt),
-                    T_c2o_est=_flat(inst.T_c2o_gt if m.T_c2o_est is None else m.T_c2o_est),
-                    grasps_path=str(store_candidates_path(cfg.store, *lib_key)),
-                    grasp_ids=library_successes.get(lib_key, ()),
-                    pose_errors=m.pose_errors,
-                    diameter_mm=info.diameter_mm,
-                    symmetric=info.is_symmetric,
-                    seed=candidate_seed(cfg.seed, *lib_key),
-                    trial_overrides=cfg.task_trial_overrides(inst.obj_id),
-                    collision_free=cfg.collision_free,
-                    detected=m.T_c2o_est is not None,
-                    fragile_ids=(fragile or {}).get(lib_key, ()),
-                )
-            )
-    return tasks, missed
-
-
-def instance_counts(
-    cfg: ExperimentConfig, dataset: BopDataset, matches: list[MatchedInstance]
-) -> list[dict[str, Any]]:
-    """Per (condition, estimator): GT instances of the configured objects, detected, missed."""
-    n_instances = len(dataset.instances(obj_ids=cfg.objects))
-    out = []
-    for ev in cfg.evaluations():
-        mine = [m for m in matches if (m.condition, m.estimator) == (ev.condition, ev.estimator)]
-        detected = sum(m.T_c2o_est is not None for m in mine)
-        out.append(
-            {
-                "condition": ev.condition,
-                "estimator": ev.estimator,
-                "n_instances": n_instances,
-                "n_detected": detected,
-                "n_missed": n_instances - detected,
-                "missing": cfg.missing,
-            }
-        )
-    return out
-
-
-def _library_successes(
-    store: ResultsStore, *, robust: bool | None = None
-) -> dict[tuple[str, str, int], tuple[int, ...]]:
-    """The library (successful candidate ids) per (mesh source, gripper, object); ``robust``
-    keeps only the grasps whose ``robust`` flag is that."""
-    where: dict[str, object] = {"stage": "library", "outcome": "success"}
-    if robust is not None:
-        where["robust"] = robust
-    table = store.read(columns=["mesh_source", "gripper", "obj_id", "grasp_id"], where=where)
-    out: dict[tuple[str, str, int], tuple[int, ...]] = {}
-    if len(table):
-        for (source, gripper, obj_id), grp in table.groupby(
-            ["mesh_source", "gripper", "obj_id"], observed=True
-        ):
-            out[(str(source), str(gripper), int(obj_id))] = tuple(
-                sorted(int(g) for g in grp["grasp_id"])
-            )
-    return out
-
-
 # ------------------------------------------------------------------------------- running
 
 
@@ -601,27 +122,6 @@ DEFAULT_CHUNK_TRIALS = 16
 """Trials per work unit: tasks are split into parts of about this many trials so that workers
 stay busy to the end of a stage (load balance) and progress is smooth; a task is stored only
 when all its parts are back, so resuming still works per task."""
-
-
-@dataclass(frozen=True)
-class TaskPart:
-    """One work unit: the trials ``ids`` of a task (see :func:`execute_task`)."""
-
-    task: LibraryTask | EvalTask
-    ids: tuple[int, ...]
-    step: EvalStep = "all"
-
-
-def _execute_part(part: TaskPart) -> TaskOutput:
-    return execute_task(part.task, part.ids, step=part.step)
-
-
-def _warm_worker(grippers: tuple[tuple[str, str | None], ...]) -> None:
-    """Sent to each process worker when the run starts: imports and grippers, off the path."""
-    from . import stages  # noqa: F401 - the import is the warm-up
-
-    for name, grippers_dir in grippers:
-        _gripper(name, grippers_dir)
 
 
 def _split(ids: tuple[int, ...], size: int) -> list[tuple[int, ...]]:
@@ -703,7 +203,7 @@ class _StageRun:
         finished = 0
         in_flight = 0  # trials of groups not complete yet (for the progress)
         parts = [p for ps in groups.values() for p in ps]
-        for outcome in run_tasks(_execute_part, parts, **self.run):
+        for outcome in run_tasks(execute_part, parts, **self.run):
             part: TaskPart = outcome.item  # the item given (every executor returns it)
             key, rank = key_of[id(part)], order[id(part)]
             remaining[key] -= 1
@@ -888,7 +388,7 @@ def run_experiment(
     if executor == "ray" and expected != 0:
         session = ray_session(workers=workers, address=address, temp_dir=ray_temp_dir)
     elif executor == "process":
-        warm = functools.partial(_warm_worker, tuple((g, grippers_dir) for g in cfg.grippers))
+        warm = functools.partial(warm_worker, tuple((g, grippers_dir) for g in cfg.grippers))
         session = process_session(workers=workers, warm_up=warm, tasks=expected)
     else:  # serial, or Ray for a complete store (started by a stage only if it has work)
         session = contextlib.nullcontext()
@@ -929,9 +429,9 @@ def run_experiment(
         eval_tasks, summary.missed_instances = plan_eval_tasks(
             cfg,
             dataset,
-            _library_successes(store),
+            library_successes(store),
             matched=matched.result(),
-            fragile=_library_successes(store, robust=False),
+            fragile=library_successes(store, robust=False),
         )
         log.info(
             "planned %d evaluation tasks in %.1f s", len(eval_tasks), time.perf_counter() - t_plan
@@ -942,10 +442,10 @@ def run_experiment(
         )
         # An evaluation needs its library: tasks whose library failed wait for a rerun.
         done = store.done_tasks()
-        ready = [t for t in eval_tasks if _library_of(t) in done]
+        ready = [t for t in eval_tasks if library_task_of(t) in done]
         summary.blocked = len(eval_tasks) - len(ready)
         # The candidate sets the evaluations to run need: a damaged one is sampled again first.
-        needed = {_library_of(t) for t in ready if t.task_id not in done}
+        needed = {library_task_of(t) for t in ready if t.task_id not in done}
         _sample_missing([t for t in lib_tasks if t.task_id in needed], store, summary, **ctx.run)
         if share_gt:
             _run_eval_shared(ready, ctx)
@@ -966,7 +466,3 @@ def _expected_tasks(store: ResultsStore) -> int | None:
     if planned is None:
         return None
     return len(set(planned) - store.done_tasks())
-
-
-def _library_of(task: EvalTask) -> str:
-    return library_task_id(mesh_source=task.mesh_source, gripper=task.gripper, obj_id=task.obj_id)

@@ -50,7 +50,8 @@ from .protocol import (
     trial_row,
 )
 from .transforms import check_transform
-from .trial import TrialResult, TrialSettings, error_result, run_trial
+from .trial import TrialResult, error_result, run_trial
+from .trial_settings import TrialSettings
 
 __all__ = [
     "EvalStep",

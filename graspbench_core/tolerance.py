@@ -153,7 +153,7 @@ def tolerance_sweep(
     ``max_scale``; ``execute`` runs the plan (default: this process, ``settings`` or the
     defaults). ``along`` names the direction in the summary."""
     from .stages import serial_executor
-    from .trial import TrialSettings
+    from .trial_settings import TrialSettings
 
     if not 2 <= int(steps) <= 101:
         raise ValueError(f"steps: expected 2 to 101 trials, got {steps}")

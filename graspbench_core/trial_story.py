@@ -1,9 +1,10 @@
 """What a live trial did, in numbers from its own frames: the outcome panel's explanation.
 
-:func:`trial_story` reads the streamed :class:`~graspbench_core.trial.TrialFrame` list (object
-pose and gripper-object contacts per frame) and the trial's result: how far the physical object
-moved and turned in the world during each phase, which gripper part touched it first and when,
-and for a collision the penetrating part and depth (marked in 3D by the session).
+:func:`trial_story` reads the streamed :class:`~graspbench_core.trial_recording.TrialFrame`
+list (object pose and gripper-object contacts per frame) and the trial's result: how far the
+physical object moved and turned in the world during each phase, which gripper part touched it
+first and when, and for a collision the penetrating part and depth (marked in 3D by the
+session).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .tolerances import tol
-from .trial import TrialFrame
+from .trial_recording import TrialFrame
 
 __all__ = [
     "PhaseMotion",

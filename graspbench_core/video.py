@@ -45,7 +45,7 @@ class VideoScene:
     """What a replay video shows."""
 
     frames: Sequence[Any]
-    """The trial's :class:`~graspbench_core.trial.TrialFrame` list (world frame)."""
+    """The trial's :class:`~graspbench_core.trial_recording.TrialFrame` list (world frame)."""
     gt_mesh: trimesh.Trimesh
     """The physical object (object frame, metres): drawn at each frame's ``T_w2o``."""
     display: Any

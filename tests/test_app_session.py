@@ -21,7 +21,9 @@ from app.view.session import ClientSession, SessionOptions
 from app.workers.jobs import frames_from_recording
 from app.workers.trial_pool import TrialPool
 from graspbench_core import metrics
-from graspbench_core.trial import TrialFrame, TrialSettings, run_trial
+from graspbench_core.trial import run_trial
+from graspbench_core.trial_recording import TrialFrame
+from graspbench_core.trial_settings import TrialSettings
 
 GDRNPP = (
     Path(__file__).resolve().parents[1].parent / "shared/data/pose_results/gdrnppso_ycbv-test.csv"

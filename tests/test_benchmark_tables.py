@@ -81,7 +81,7 @@ def test_wsg_creep_measures_the_close_and_its_second_half() -> None:
     """The object's motion over the close and its second half, from frames."""
     import numpy as np
 
-    from graspbench_core.trial import TrialFrame
+    from graspbench_core.trial_recording import TrialFrame
 
     wc = _load("wsg_creep")
 

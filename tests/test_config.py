@@ -339,12 +339,12 @@ def test_gripper_asset_folder(workdir: Path, grippers_dir: Path) -> None:
 def test_trial_settings_are_checked_against_the_real_trial_module(
     workdir: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.undo()  # the real graspbench_core.trial.TrialSettings, when it exists
+    monkeypatch.undo()  # the real graspbench_core.trial_settings.TrialSettings
     from graspbench_core import config as config_module
 
     known = config_module._known_trial_settings()
     if known is None:
-        pytest.skip("graspbench_core.trial.TrialSettings is not available")
+        pytest.skip("graspbench_core.trial_settings.TrialSettings is not available")
     assert "solver_iterations" in known and "time_step_s" in known
     cfg = load_config(write(workdir, **{"solver_iterations = 50": "lift_height_m = 1"}))
     height = dict(cfg.trial_overrides).get("lift_height_m")

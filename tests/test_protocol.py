@@ -16,10 +16,12 @@ from graspbench_core.bop import read_results
 from graspbench_core.grippers import GRIPPERS_ENV, get_gripper
 from graspbench_core.meshes import load_object_mesh
 from graspbench_core.object_masses import resolve_object_mass_kg, ycb_masses_kg
+from graspbench_core.physics_world import get_world
 from graspbench_core.sampling import sample_antipodal_grasps
 from graspbench_core.stages import build_library
 from graspbench_core.transforms import make_transform
-from graspbench_core.trial import TrialSettings, get_world, run_trial
+from graspbench_core.trial import run_trial
+from graspbench_core.trial_settings import TrialSettings
 
 from .conftest import experiment_toml
 
@@ -85,7 +87,7 @@ def test_object_turned_30_deg_but_held(rule, outcome, grippers_dir):
     spec = get_gripper("robotiq_2f_85", grippers_dir=grippers_dir)
     box = _box(spec)
     settings = TrialSettings(success_rule=rule)
-    world = get_world(box, spec, settings)
+    world = get_world(box, spec, settings.physics)
     r = run_trial(
         spec,
         box,
@@ -295,7 +297,7 @@ def test_bad_protocol_values_are_refused_naming_file_line_and_key(
 def test_ycb_mass_reaches_every_task(tmp_path, shared_data):
     from graspbench_core.bop import BopDataset
     from graspbench_core.config import load_config
-    from graspbench_core.runner import plan_library_tasks
+    from graspbench_core.tasks import plan_library_tasks
 
     cfg = load_config(
         _experiment(

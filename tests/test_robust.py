@@ -27,7 +27,8 @@ from graspbench_core.runner import run_experiment
 from graspbench_core.sampling import sample_antipodal_grasps
 from graspbench_core.stages import build_library, check_robustness
 from graspbench_core.store import ResultsStore
-from graspbench_core.trial import TrialSettings, run_trial
+from graspbench_core.trial import run_trial
+from graspbench_core.trial_settings import TrialSettings
 
 from .conftest import experiment_toml
 

@@ -221,7 +221,8 @@ def test_a_nan_in_a_cached_set_before_its_library_ran_does_not_abort_the_run(
 ) -> None:
     from graspbench_core.bop import BopDataset
     from graspbench_core.config import config_hash
-    from graspbench_core.runner import plan_library_tasks, sample_task_grasps
+    from graspbench_core.task_execution import sample_task_grasps
+    from graspbench_core.tasks import plan_library_tasks
 
     cfg = load_config(_config(tmp_path, shared_data, store="nan_lib"))
     ResultsStore.open(

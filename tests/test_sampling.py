@@ -534,13 +534,13 @@ def test_runner_reuses_a_cached_candidate_set_only_for_the_same_gripper_model(
 ):
     """``<store>/grasps/...npz`` sampled with one model is refused for another (and for a
     version 1 file, whose model is unknown); the same model reuses it as is."""
-    from graspbench_core import runner
+    from graspbench_core import task_execution, tasks
 
     mesh_path = ycbv_dir / "models" / "obj_000005.ply"
     path = tmp_path / "grasps" / "gt" / "wsg_32" / "obj_000005.npz"
 
-    def task(gdir: Path | None) -> runner.LibraryTask:
-        return runner.LibraryTask(
+    def task(gdir: Path | None) -> tasks.LibraryTask:
+        return tasks.LibraryTask(
             task_id="t",
             mesh_source="gt",
             mesh_path=str(mesh_path),
@@ -554,19 +554,19 @@ def test_runner_reuses_a_cached_candidate_set_only_for_the_same_gripper_model(
 
     embedded_spec_of("wsg_32")  # the approximate model's URDF goes to the test cache
     mesh = load_object_mesh(mesh_path)
-    first = runner._grasps(task(None), mesh)  # sampled with the approximate model, saved
+    first = task_execution.task_grasps(task(None), mesh)  # sampled with the approximate model, saved
     assert path.is_file() and first.gripper_model_source == "approximate"
-    again = runner._grasps(task(None), mesh)
+    again = task_execution.task_grasps(task(None), mesh)
     np.testing.assert_array_equal(again.T_o2g, first.T_o2g)
     with pytest.raises(
         ValueError, match=r"obj_000005\.npz.*approximate.*this run uses wsg_32 \(real"
     ):
-        runner._grasps(task(grippers_dir), mesh)
+        task_execution.task_grasps(task(grippers_dir), mesh)
     v1 = {k: v for k, v in np.load(path).items() if not k.startswith("gripper_")}
     v1["format_version"] = np.array(1, dtype=np.int64)
     np.savez(path, **v1)
     with pytest.raises(ValueError, match=r"obj_000005\.npz.*unknown model.*delete the file"):
-        runner._grasps(task(None), mesh)
+        task_execution.task_grasps(task(None), mesh)
 
 
 # --------------------------------------------- verified candidate files

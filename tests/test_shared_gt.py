@@ -13,7 +13,8 @@ import pandas as pd
 import pytest
 
 from graspbench_core.config import load_config
-from graspbench_core.runner import gt_share_key, plan_eval_tasks, run_experiment
+from graspbench_core.runner import run_experiment
+from graspbench_core.tasks import gt_share_key, plan_eval_tasks
 from graspbench_core.store import ResultsStore
 
 from .conftest import POSE_RESULTS, experiment_toml
@@ -99,14 +100,14 @@ def test_the_share_key_ignores_only_the_estimate(unshared) -> None:
     """Tasks of one instance and gripper share a key across estimators, never across
     instances."""
     from graspbench_core.bop import BopDataset
-    from graspbench_core.runner import _library_successes
+    from graspbench_core.tasks import library_successes
 
     store, _ = unshared
     cfg = load_config(store.parent / "store.toml")
     tasks, _ = plan_eval_tasks(
         cfg,
         BopDataset(cfg.dataset_root, split=cfg.split),
-        _library_successes(ResultsStore.open(store, read_only=True)),
+        library_successes(ResultsStore.open(store, read_only=True)),
     )
     groups: dict[object, set[str]] = {}
     for t in tasks:

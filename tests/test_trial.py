@@ -20,13 +20,9 @@ from graspbench_core.sampling import sample_antipodal_grasps
 from graspbench_core.stages import build_library, evaluate_instance
 from graspbench_core.tolerances import tol
 from graspbench_core.transforms import make_transform
-from graspbench_core.trial import (
-    PHASES,
-    TrialRecording,
-    TrialSettings,
-    reference_settings,
-    run_trial,
-)
+from graspbench_core.trial import PHASES, run_trial
+from graspbench_core.trial_recording import TrialRecording
+from graspbench_core.trial_settings import TrialSettings, reference_settings
 
 PARALLEL = [n for n in GRIPPER_NAMES if get_gripper(n).n_fingers == 2]
 R_DOWN = np.diag([1.0, -1.0, -1.0])
@@ -368,7 +364,7 @@ def test_a_trial_does_not_depend_on_the_trials_before_it(name, n, ids, ycbv_dir,
     outcome) with the trials run before; the WSG 32's own jaw-to-jaw contacts did the same to
     9 of 30 until the reset flushed them too.
     """
-    from graspbench_core.trial import clear_world_cache
+    from graspbench_core.physics_world import clear_world_cache
 
     mug = load_object_mesh(ycbv_dir / "models" / "obj_000014.ply")
     spec = get_gripper(name, grippers_dir=grippers_dir)

@@ -613,7 +613,7 @@ class InspectorData:
         whole lift and hold instead of ending at rest a millimetre or two into the lift (the
         fast protocol's early end, which the batch runner uses), for replays that show it."""
         from graspbench_core.object_masses import resolve_object_mass_kg
-        from graspbench_core.trial import TrialSettings
+        from graspbench_core.trial_settings import TrialSettings
 
         overrides = self._trial_overrides()
         mass = overrides.pop("object_mass", None)

@@ -41,7 +41,7 @@ from app.model.state import Resolved
 from app.view.scene import SceneView, outcome_rgb
 from graspbench_core.grippers.display import GripperDisplay
 from graspbench_core.meshes import decimated
-from graspbench_core.trial import TrialFrame
+from graspbench_core.trial_recording import TrialFrame
 from graspbench_core.vocabulary import OUTCOME_COLORS
 
 __all__ = [

@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from app.workers.jobs import TrialJob
-from graspbench_core.trial import TrialFrame
+from graspbench_core.trial_recording import TrialFrame
 from graspbench_core.vocabulary import PHASES
 
 __all__ = ["DEFAULT_SPEED", "FRAME_RATE_HZ", "PHASES", "ReplayPlayer", "phase_starts"]

@@ -227,7 +227,7 @@ class InspectorServer:
                 d.cached(("gripper_display", sel.gripper), lambda: GripperDisplay(spec))
                 req = None
                 if r.instance is not None:
-                    from app.workers.jobs import TrialRequest, trial_api
+                    from app.workers.jobs import TrialRequest
 
                     req = TrialRequest(
                         spec=spec,
@@ -238,8 +238,10 @@ class InspectorServer:
                         mesh_key=f"gt:{r.instance.obj_id}",
                     )
                     if self.pool.kind == "thread":  # fills the convex-decomposition cache
-                        trial_api().get_world(req.mesh, req.spec)
-                        trial_api().clear_world_cache()  # worlds are per thread: free this one
+                        from graspbench_core.physics_world import clear_world_cache, get_world
+
+                        get_world(req.mesh, req.spec)
+                        clear_world_cache()  # worlds are per thread: free this one
                 if self.pool.kind == "process":  # each worker builds the first page's world
                     self.pool.start_workers(warm=req).join()
                 log.info("prewarmed in %.2f s", time.perf_counter() - t0)

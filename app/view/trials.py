@@ -22,8 +22,8 @@ import numpy as np
 from app.model.selection_model import outcome_key
 from app.model.state import Resolved
 from app.view.replay import phase_starts
-from app.workers.jobs import TrialJob, TrialRequest, trial_api
-from graspbench_core.trial import TrialFrame
+from app.workers.jobs import TrialJob, TrialRequest
+from graspbench_core.trial_recording import TrialFrame
 from graspbench_core.trial_story import story_markdown, story_reason, trial_story
 
 __all__ = ["QUEUED_AFTER_S", "TrialController", "TrialRecord"]
@@ -240,7 +240,9 @@ class TrialController:
         job = self.trial.job if self.trial is not None else None
         if job is not None and not job.done.is_set():
             # the longest this trial can simulate (a fast one ends sooner and fills the bar then)
-            total = (job.request.settings or trial_api().TrialSettings()).max_sim_time_s
+            from graspbench_core.trial_settings import TrialSettings  # physics: imported late
+
+            total = (job.request.settings or TrialSettings()).max_sim_time_s
         starts = phase_starts(job.snapshot()) if job is not None else None
         self.trial_panel.show_frame(frame.phase, frame.t_s, index, n, total, starts)
 

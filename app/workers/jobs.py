@@ -4,9 +4,9 @@
   pose, the executed TCP pose, the jaw width). :func:`run_trial_request` calls **the** trial
   function of :mod:`graspbench_core.trial` (the batch runner's): there is no second physics here.
 - :class:`TrialJob` runs a request on the shared worker pool (:mod:`app.workers.trial_pool`,
-  never in the
-  event loop) and collects the trial's :class:`~graspbench_core.trial.TrialFrame` values as they
-  are produced; the player (:mod:`app.view.replay`) follows it.
+  never in the event loop) and collects the trial's
+  :class:`~graspbench_core.trial_recording.TrialFrame` values as they are produced; the player
+  (:mod:`app.view.replay`) follows it.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import trimesh
 from numpy.typing import NDArray
 
 from graspbench_core.grippers import GripperSpec
-from graspbench_core.trial import TrialFrame
+from graspbench_core.trial_recording import TrialFrame
 
 __all__ = [
     "TrialCancelledError",
@@ -85,7 +85,8 @@ def trial_api() -> Any:
 
 
 def frames_from_recording(recording: Any) -> list[TrialFrame]:
-    """The frames of a :class:`~graspbench_core.trial.TrialRecording` (none for ``None``)."""
+    """The frames of a :class:`~graspbench_core.trial_recording.TrialRecording` (none for
+    ``None``)."""
     return [] if recording is None else recording.frames()
 
 

@@ -66,7 +66,9 @@ def _child_main(conn: Any) -> None:
             meshes[req.mesh_key] = mesh
         req = dataclasses.replace(req, mesh=meshes[req.mesh_key] if mesh is None else mesh)
         if warm_only:  # build the physics world of (mesh, gripper) ahead of the first click
-            trial_api().get_world(req.mesh, req.spec)
+            from graspbench_core.physics_world import get_world
+
+            get_world(req.mesh, req.spec)
             conn.send(("warm", job_id))
             continue
 

@@ -209,7 +209,8 @@ def _write_video(args: argparse.Namespace, spec, mesh, result, T_w2o_est) -> Non
 def run(args: argparse.Namespace) -> int:
     """Run the trial and print its outcome, phase, steps and time."""
     # heavy imports (pybullet, trimesh) here, so `graspbench --help` starts fast
-    from ..trial import TrialSettings, run_trial
+    from ..trial import run_trial
+    from ..trial_settings import TrialSettings
 
     if args.record is not None:  # before the trial: a bad destination must not waste it
         check_output_file(args.record, option="--record")
