@@ -1,7 +1,7 @@
 """Time to build every report figure from a results store of ~1 million SYNTHETIC rows.
 
 Target: under 10 s for reading the store and building every figure and table.
-The rows are synthetic test input (``results_schema.synthetic_rows``), not simulated results.
+The rows are synthetic test input (``graspbench_core.synthetic_rows``), not simulated results.
 The store has one file per task as the runner writes it (~2,100 tasks), then is compacted
 (``ResultsStore.compact``); both read times are reported, the target is checked on the compacted
 store (what a finished run leaves).
@@ -18,8 +18,8 @@ from pathlib import Path
 
 from graspbench_core.figures import all_figures
 from graspbench_core.grippers import GRIPPER_NAMES
-from graspbench_core.results_schema import synthetic_rows
 from graspbench_core.store import ResultsStore
+from graspbench_core.synthetic_rows import synthetic_rows
 
 TARGET_S = 10.0
 

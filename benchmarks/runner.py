@@ -34,9 +34,9 @@ from ycbv_slice import DATA, write_slice_config
 from graspbench_core.config import config_hash, load_config
 from graspbench_core.figures import all_figures
 from graspbench_core.grippers import GRIPPER_NAMES
-from graspbench_core.results_schema import synthetic_rows
 from graspbench_core.runner import run_experiment
 from graspbench_core.store import ResultsStore
+from graspbench_core.synthetic_rows import synthetic_rows
 
 SHARED_ESTIMATORS = (
     ("gdrnppso", "gdrnppso_ycbv-test.csv"),

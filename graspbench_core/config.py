@@ -66,6 +66,7 @@ from .grippers import GRIPPER_NAMES
 from .meshes import MESH_SUFFIXES
 from .object_masses import resolve_object_mass_kg
 from .results_schema import CONDITIONS
+from .vocabulary import planned_on
 
 __all__ = [
     "ConfigError",
@@ -215,8 +216,9 @@ class ExperimentConfig:
             for est in self.estimators:
                 if (condition == "gt->gt") != (est.mesh == "gt"):
                     continue
-                planned_on = est.mesh if condition == "recon->recon" else "gt"
-                out.append(Evaluation(condition, est.name, planned_on, est.mesh))
+                out.append(
+                    Evaluation(condition, est.name, planned_on(condition, est.mesh), est.mesh)
+                )
         return tuple(out)
 
     def results_changing_settings(self) -> dict[str, Any]:

@@ -20,6 +20,7 @@ __all__ = [
     "Stage",
     "TrialOutcomeName",
     "condition_of",
+    "planned_on",
 ]
 
 TrialOutcomeName = Literal["success", "slipped", "no_contact", "collision", "error"]
@@ -56,6 +57,13 @@ def condition_of(plan_mesh: str, est_mesh: str) -> Condition:
     if plan_mesh == "gt":
         return "gt->gt" if est_mesh == "gt" else "gt->recon"
     return "recon->recon"
+
+
+def planned_on(condition: str, est_mesh: str) -> str:
+    """The mesh source a condition's grasps are planned on, for a pose estimated against
+    ``est_mesh``: the reconstruction itself for ``recon->recon``, the GT mesh otherwise (the
+    inverse of :func:`condition_of`)."""
+    return est_mesh if condition == "recon->recon" else "gt"
 
 
 OUTCOME_COLORS: dict[str, str] = {

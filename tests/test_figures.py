@@ -1,6 +1,6 @@
 """Metric tables, figures and the HTML report, checked against independent recomputations.
 
-Rows are SYNTHETIC TEST INPUT (``results_schema.synthetic_rows`` or built by hand here), not
+Rows are SYNTHETIC TEST INPUT (``graspbench_core.synthetic_rows`` or built by hand here), not
 simulated results. The independent recomputations below use plain Python (dicts, sets, Counter)
 on the raw rows, on purpose unlike the pandas groupby / merge code under test.
 """
@@ -39,11 +39,11 @@ from graspbench_core.results_schema import (
     OUTCOMES,
     POSE_ERROR_COLUMNS,
     empty_rows,
-    synthetic_rows,
     to_table,
 )
 from graspbench_core.statistics import instance_correlation_table
 from graspbench_core.store import ResultsStore
+from graspbench_core.synthetic_rows import synthetic_rows
 
 INST = ("scene_id", "im_id", "obj_id", "inst", "gripper", "estimator", "condition")
 

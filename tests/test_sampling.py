@@ -554,7 +554,9 @@ def test_runner_reuses_a_cached_candidate_set_only_for_the_same_gripper_model(
 
     embedded_spec_of("wsg_32")  # the approximate model's URDF goes to the test cache
     mesh = load_object_mesh(mesh_path)
-    first = task_execution.task_grasps(task(None), mesh)  # sampled with the approximate model, saved
+    first = task_execution.task_grasps(
+        task(None), mesh
+    )  # sampled with the approximate model, saved
     assert path.is_file() and first.gripper_model_source == "approximate"
     again = task_execution.task_grasps(task(None), mesh)
     np.testing.assert_array_equal(again.T_o2g, first.T_o2g)

@@ -7,7 +7,6 @@ import pandas as pd
 import pytest
 
 from graspbench_core.figures import s_est_table
-from graspbench_core.results_schema import synthetic_rows
 from graspbench_core.statistics import (
     bootstrap_mean_ci,
     instance_correlation_table,
@@ -15,6 +14,7 @@ from graspbench_core.statistics import (
     paired_comparison,
     s_est_ci_table,
 )
+from graspbench_core.synthetic_rows import synthetic_rows
 
 
 def test_bootstrap_interval_covers_the_true_mean_at_least_90_in_100():

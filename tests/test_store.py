@@ -1,6 +1,6 @@
 """Results store: atomic task files, resume after SIGKILL, config guard, failures, progress.
 
-All rows here are SYNTHETIC TEST INPUT (``results_schema.synthetic_rows``), not simulated results.
+All rows here are SYNTHETIC TEST INPUT (``graspbench_core.synthetic_rows``), not simulated results.
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ from graspbench_core.results_schema import (
     COLUMNS,
     OUTCOMES,
     STAGES,
-    synthetic_rows,
     to_table,
 )
 from graspbench_core.store import (
@@ -33,6 +32,7 @@ from graspbench_core.store import (
     library_task_id,
     task_kind,
 )
+from graspbench_core.synthetic_rows import synthetic_rows
 
 ROW_KEY = ["task_id", "stage", "grasp_id"]
 
@@ -277,7 +277,7 @@ def test_half_written_files_are_never_read(tmp_path: Path, rows: pd.DataFrame) -
 
 _WRITER = r"""
 import sys, time
-from graspbench_core.results_schema import synthetic_rows
+from graspbench_core.synthetic_rows import synthetic_rows
 from graspbench_core.store import ResultsStore
 
 path, delay = sys.argv[1], float(sys.argv[2])
