@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 
-.PHONY: setup demo test check lint format browser-deps bench clean
+.PHONY: setup demo test check lint format browser-deps bench docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -40,6 +40,10 @@ test: setup browser-deps lint
 # The fast tier, for the working loop: everything but real browsers and slow tests.
 check: setup lint
 	$(BIN)/python -m pytest -q -n 2 -m "not browser and not slow" --durations=10
+
+# The experiment file's reference page, generated from graspbench_core/config_reference.py.
+docs: setup
+	$(BIN)/graspbench config --reference > docs/config.md
 
 bench: setup
 	for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

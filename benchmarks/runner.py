@@ -81,7 +81,7 @@ def _run(
         cfg = load_config(_config(folder, objects, grippers, n, estimators))
         if warm is not None:  # same candidate sets: copy the sampled grasps, not the results
             ResultsStore.open(
-                cfg.store, config_hash=config_hash(cfg), settings=cfg.results_changing_settings()
+                cfg.store, config_hash=config_hash(cfg), settings=cfg.store_settings()
             )
             shutil.copytree(warm, cfg.store / "grasps")
         summary = run_experiment(cfg, executor="process", workers=workers, share_gt=share_gt)

@@ -66,6 +66,7 @@ from .grippers import GRIPPER_NAMES
 from .meshes import MESH_SUFFIXES
 from .object_masses import resolve_object_mass_kg
 from .results_schema import CONDITIONS
+from .store_settings import StoreSettings, TrialValue
 from .vocabulary import planned_on
 
 __all__ = [
@@ -80,7 +81,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-TrialValue = bool | int | float | str
 _RESULTS_HEADER = ("scene_id", "im_id", "obj_id", "score", "R", "t", "time")
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 _CONFIG_HASH_VERSION = 2
@@ -221,20 +221,22 @@ class ExperimentConfig:
                 )
         return tuple(out)
 
-    def results_changing_settings(self) -> dict[str, Any]:
-        """The settings :func:`config_hash` covers, as JSON-ready data (saved in the store)."""
-        return {
-            "hash_version": _CONFIG_HASH_VERSION,
-            "sampling": {
-                "n_candidates": self.n_candidates,
-                "seed": self.seed,
-                "collision_free": self.collision_free,
-            },
-            "trial": {
+    def store_settings(self) -> StoreSettings:
+        """The settings :func:`config_hash` covers (saved in the store's ``store.json``)."""
+        return StoreSettings(
+            n_candidates=self.n_candidates,
+            seed=self.seed,
+            collision_free=self.collision_free,
+            trial={
                 **dict(self.trial_overrides),
                 **({} if self.object_mass is None else {"object_mass": self.object_mass}),
             },
-        }
+            hash_version=_CONFIG_HASH_VERSION,
+        )
+
+    def results_changing_settings(self) -> dict[str, Any]:
+        """:meth:`store_settings` as JSON-ready data (what the store saves and the hash covers)."""
+        return self.store_settings().to_json()
 
 
 def config_hash(cfg: ExperimentConfig) -> str:

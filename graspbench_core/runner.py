@@ -380,7 +380,7 @@ def run_experiment(
     store = ResultsStore.open(
         cfg.store,
         config_hash=config_hash(cfg),
-        settings=cfg.results_changing_settings(),
+        settings=cfg.store_settings(),
         allow_mixed=allow_mixed,
     )
     grippers_dir = str(cfg.gripper_assets) if cfg.gripper_assets else None

@@ -54,6 +54,7 @@ import pyarrow.parquet as pq
 
 from .atomic import atomic_write, fsync_folder
 from .results_schema import CATEGORICAL_COLUMNS, COLUMNS, OUTCOMES, SCHEMA, STAGES, to_table
+from .store_settings import StoreSettings
 
 __all__ = [
     "STORE_FORMAT",
@@ -223,7 +224,7 @@ class ResultsStore:
         path: str | Path,
         *,
         config_hash: str | None = None,
-        settings: Mapping[str, Any] | None = None,
+        settings: StoreSettings | Mapping[str, Any] | None = None,
         allow_mixed: bool = False,
         read_only: bool = False,
         clean_temp: bool = True,
@@ -231,10 +232,11 @@ class ResultsStore:
         """Open the store at ``path``, creating it when it does not exist.
 
         ``config_hash`` (see :func:`graspbench_core.config.config_hash`) identifies the
-        results-changing settings; ``settings`` (JSON-serialisable) is saved beside it so a mismatch
-        can be explained. Opening an existing store with a different hash raises
-        :class:`StoreConfigMismatchError` unless ``allow_mixed`` (the new hash is then added to the
-        store's list). ``read_only=True`` (or no ``config_hash``) opens an existing store for
+        results-changing settings; ``settings`` (a :class:`StoreSettings`, or its JSON form) is
+        saved beside it, so a mismatch can be explained and a re-run uses them
+        (:attr:`settings`). Opening an existing store with a different hash raises
+        :class:`StoreConfigMismatchError` unless ``allow_mixed`` (the new hash is then added to
+        the store's list). ``read_only=True`` (or no ``config_hash``) opens an existing store for
         reading: a missing store raises ``FileNotFoundError`` and writes raise ``PermissionError``.
         """
         root = Path(path)
@@ -257,7 +259,7 @@ class ResultsStore:
                 "format": STORE_FORMAT,
                 "version": STORE_VERSION,
                 "config_hashes": [config_hash],
-                "settings": {config_hash: dict(settings or {})},
+                "settings": {config_hash: _settings_json(settings)},
                 "created_utc": _utc_now(),
                 "columns": {name: str(typ) for name, typ in COLUMNS.items()},
             }
@@ -311,7 +313,11 @@ class ResultsStore:
         return meta
 
     def _check_config(
-        self, config_hash: str, settings: Mapping[str, Any] | None, *, allow_mixed: bool
+        self,
+        config_hash: str,
+        settings: StoreSettings | Mapping[str, Any] | None,
+        *,
+        allow_mixed: bool,
     ) -> None:
         hashes = list(self._meta["config_hashes"])
         if config_hash in hashes:
@@ -319,7 +325,7 @@ class ResultsStore:
         if not allow_mixed:
             old = hashes[-1]
             old_settings = self._meta.get("settings", {}).get(old, {})
-            diff = _describe_diff(old_settings, dict(settings or {}))
+            diff = _describe_diff(old_settings, _settings_json(settings))
             raise StoreConfigMismatchError(
                 f"results store {self.root} was written with config hash {old} but this config "
                 f"hashes to {config_hash}{diff}. Its results would not be comparable: use a new "
@@ -330,7 +336,7 @@ class ResultsStore:
         log.warning("mixing config hash %s into store %s (had %s)", config_hash, self.root, hashes)
         meta = dict(self._meta)
         meta["config_hashes"] = [*hashes, config_hash]
-        meta["settings"] = {**meta.get("settings", {}), config_hash: dict(settings or {})}
+        meta["settings"] = {**meta.get("settings", {}), config_hash: _settings_json(settings)}
         _atomic_write_text(self.root / _META, json.dumps(meta, indent=2, sort_keys=True))
         self._meta = meta
 
@@ -362,6 +368,20 @@ class ResultsStore:
     def metadata(self) -> dict[str, Any]:
         """A copy of store.json."""
         return json.loads(json.dumps(self._meta))
+
+    @property
+    def settings(self) -> StoreSettings | None:
+        """The settings the store was first run with (its first config hash's): what a re-run
+        of a stored trial uses. None when store.json has none (a store written without them).
+        Raises ``ValueError`` naming store.json and the field when they are malformed."""
+        return self.settings_of(self.config_hashes[0]) if self.config_hashes else None
+
+    def settings_of(self, config_hash: str) -> StoreSettings | None:
+        """The settings saved with ``config_hash`` (None when none were saved)."""
+        data = (self._meta.get("settings") or {}).get(config_hash)
+        if not data:
+            return None
+        return StoreSettings.from_json(data, where=f"{self.root / _META}: settings[{config_hash}]")
 
     def _writable(self) -> None:
         if self.read_only:
@@ -833,6 +853,12 @@ def _count_kinds(task_ids: Iterable[str]) -> dict[str, int]:
         kind = task_kind(tid)
         out[kind] = out.get(kind, 0) + 1
     return out
+
+
+def _settings_json(settings: StoreSettings | Mapping[str, Any] | None) -> dict[str, Any]:
+    if isinstance(settings, StoreSettings):
+        return settings.to_json()
+    return dict(settings or {})
 
 
 def _describe_diff(old: Mapping[str, Any], new: Mapping[str, Any]) -> str:

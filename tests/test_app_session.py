@@ -575,7 +575,7 @@ def test_store_outcomes_are_shown_and_a_mismatch_is_flagged(
         ycbv_dir, results=[GDRNPP], grippers_dir=grippers_dir, store=tmp_path / "store"
     )
     assert d2.problems == [] and len(d2.store_rows) == len(rows)
-    assert d2._store_sampling() == (data.n_candidates, data.seed)
+    assert d2.sampling() == (data.n_candidates, data.seed)
     s2 = _session(d2, pool)
     try:
         r = s2.select(**{f: getattr(sel, f) for f in ("image", "inst", "gripper")}, grasp=k)

@@ -159,13 +159,11 @@ def test_config_hash_covers_results_changing_settings_only(workdir: Path) -> Non
 
 def test_store_refuses_a_config_with_another_seed(workdir: Path) -> None:
     cfg = load_config(write(workdir))
-    ResultsStore.open(
-        cfg.store, config_hash=config_hash(cfg), settings=cfg.results_changing_settings()
-    )
+    ResultsStore.open(cfg.store, config_hash=config_hash(cfg), settings=cfg.store_settings())
     other = load_config(write(workdir, seed=7))
     with pytest.raises(StoreConfigMismatchError, match=r"sampling\.seed: 0 -> 7"):
         ResultsStore.open(
-            other.store, config_hash=config_hash(other), settings=other.results_changing_settings()
+            other.store, config_hash=config_hash(other), settings=other.store_settings()
         )
 
 

@@ -225,9 +225,7 @@ def test_a_nan_in_a_cached_set_before_its_library_ran_does_not_abort_the_run(
     from graspbench_core.tasks import plan_library_tasks
 
     cfg = load_config(_config(tmp_path, shared_data, store="nan_lib"))
-    ResultsStore.open(
-        cfg.store, config_hash=config_hash(cfg), settings=cfg.results_changing_settings()
-    )
+    ResultsStore.open(cfg.store, config_hash=config_hash(cfg), settings=cfg.store_settings())
     [task] = plan_library_tasks(cfg, BopDataset(cfg.dataset_root, split=cfg.split))
     sample_task_grasps(task)
     _nan_in(Path(task.grasps_path))

@@ -14,8 +14,8 @@ import pytest
 
 from graspbench_core.config import load_config
 from graspbench_core.runner import run_experiment
-from graspbench_core.tasks import gt_share_key, plan_eval_tasks
 from graspbench_core.store import ResultsStore
+from graspbench_core.tasks import gt_share_key, plan_eval_tasks
 
 from .conftest import POSE_RESULTS, experiment_toml
 

@@ -12,7 +12,6 @@ clients asking for the same thing compute it once.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import logging
@@ -36,6 +35,7 @@ from graspbench_core.grasps import GraspSet, reuse_problem, store_candidates_pat
 from graspbench_core.grippers import GRIPPER_NAMES, GripperSpec, get_gripper
 from graspbench_core.meshes import decimated, load_object_mesh
 from graspbench_core.pose_errors import ModelErrorContext, PoseErrors, compute_pose_errors, te
+from graspbench_core.store_settings import StoreSettings
 from graspbench_core.vocabulary import condition_of
 
 __all__ = [
@@ -193,7 +193,8 @@ class InspectorData:
             for est in experiment.estimators:
                 self._load_results(est.results, estimator=est.name, est_mesh=est.mesh)
         self.store_rows: Any = None
-        self.store_meta: dict[str, Any] = {}
+        self.store_settings: StoreSettings | None = None
+        """The settings the store was run with (None without a store, or a store without)."""
         self.store_path = Path(store) if store is not None else None
         if self.store_path is not None:
             self._load_store(self.store_path)
@@ -325,35 +326,30 @@ class InspectorData:
 
             store = ResultsStore.open(path, read_only=True)
             self.store_rows = store.read()
-            self.store_meta = store.metadata
+            self.store_settings = store.settings
         except Exception as exc:  # any failure is shown, the app stays usable
             self.add_problem(f"store {path}: {exc}")
             self.store_rows = None
 
-    def _store_settings(self) -> dict[str, Any] | None:
-        """The results-changing settings the store was run with (its first config's)."""
-        for settings in (self.store_meta.get("settings") or {}).values():
-            if isinstance(settings, dict):
-                return settings
-        return None
+    @property
+    def settings(self) -> StoreSettings:
+        """The settings in force (candidates and ``[trial]``): the store's when it has them,
+        else the experiment's, else the flags' (``n_candidates``, ``seed``, default trial)."""
+        if self.store_settings is not None:
+            return self.store_settings
+        if self.experiment is not None:
+            return self.experiment.store_settings()
+        return StoreSettings(n_candidates=self.n_candidates, seed=self.seed)
 
     def _check_store_settings(self) -> None:
         """With an experiment and a store: name every sampling or ``[trial]`` setting that
         differs (the store's rows are shown, the experiment's settings are not mixed in)."""
-        stored = self._store_settings()
+        stored = self.store_settings
         if self.experiment is None or stored is None:
             return
-        mine = self.experiment.results_changing_settings()
-        diffs = []
-        for table in ("sampling", "trial"):
-            a = stored.get(table) or {}
-            b = mine.get(table) or {}
-            for key in sorted(set(a) | set(b)):
-                if a.get(key) != b.get(key):
-                    diffs.append(
-                        f"[{table}] {key}: store {a.get(key, '(default)')!r}, "
-                        f"{self.experiment.path.name} {b.get(key, '(default)')!r}"
-                    )
+        diffs = stored.differences(
+            self.experiment.store_settings(), mine="store", theirs=self.experiment.path.name
+        )
         if diffs:
             self.add_problem(
                 f"store {self.store_path}: its settings differ from the experiment's ("
@@ -369,7 +365,7 @@ class InspectorData:
         n, seed = self.sampling()
         origin = (
             f"store `{self.store_path.name}`"
-            if self._store_settings() is not None and self.store_path is not None
+            if self.store_settings is not None and self.store_path is not None
             else f"experiment `{self.experiment.path.name}`"
             if self.experiment is not None
             else "the inspector's defaults (no experiment file: `graspbench serve CONFIG`)"
@@ -413,15 +409,13 @@ class InspectorData:
             self._cache_store = ResultsStore.open(
                 path,
                 config_hash=path.name.rsplit("-", 1)[-1],
-                settings={
-                    "sampling": {
-                        "n_candidates": self.n_candidates,
-                        "seed": self.seed,
-                        "collision_free": self.collision_free,
-                    },
-                    "trial": self._trial_overrides(),
-                    "source": "graspbench inspector (Evaluate all)",
-                },
+                settings=StoreSettings(
+                    n_candidates=self.n_candidates,
+                    seed=self.seed,
+                    collision_free=self.collision_free,
+                    trial=self._trial_overrides(),
+                    source="graspbench inspector (Evaluate all)",
+                ),
             )
         return self._cache_store
 
@@ -612,31 +606,16 @@ class InspectorData:
         ``object_mass`` resolved for the object), else the defaults. ``full_lift`` runs the
         whole lift and hold instead of ending at rest a millimetre or two into the lift (the
         fast protocol's early end, which the batch runner uses), for replays that show it."""
-        from graspbench_core.object_masses import resolve_object_mass_kg
-        from graspbench_core.trial_settings import TrialSettings
-
-        overrides = self._trial_overrides()
-        mass = overrides.pop("object_mass", None)
-        if mass is not None and obj_id is not None:
-            overrides["object_mass_kg"] = resolve_object_mass_kg(mass, obj_id)
-        known = {f.name for f in dataclasses.fields(TrialSettings)}
-        unknown = sorted(set(overrides) - known)
+        settings = self.settings
+        unknown = settings.unknown_trial_keys()
         if unknown:
             log.warning("store trial settings not known to this version: %s", unknown)
-        kept = {k: v for k, v in overrides.items() if k in known}
-        if full_lift:
-            kept["early_lift_end"] = False
-        return TrialSettings(**kept)
+        return settings.trial_settings(obj_id, **({"early_lift_end": False} if full_lift else {}))
 
     def _trial_overrides(self) -> dict[str, Any]:
-        """The ``[trial]`` overrides in force: the store's when a store is loaded, else the
-        experiment's (``object_mass`` unresolved), else none."""
-        stored = self._store_settings()
-        if stored is not None and isinstance(stored.get("trial"), dict):
-            return dict(stored["trial"])
-        if self.experiment is not None:
-            return dict(self.experiment.results_changing_settings()["trial"])
-        return {}
+        """The ``[trial]`` overrides in force (``object_mass`` unresolved): the store's, else
+        the experiment's, else none."""
+        return dict(self.settings.trial)
 
     def gripper(self, name: str) -> GripperSpec:
         """The resolved gripper spec (cached). Raises FileNotFoundError/ValueError when missing."""
@@ -669,7 +648,7 @@ class InspectorData:
                         f"{cached}: {why}; candidates are sampled anew, so their ids do not "
                         "match the store's rows"
                     )
-            n, seed = self._store_sampling()
+            n, seed = self.sampling()
             return sample_antipodal_grasps(
                 self.mesh(mesh_source, obj_id),
                 self.gripper(gripper),
@@ -686,23 +665,12 @@ class InspectorData:
     def collision_free(self) -> bool:
         """Whether candidates are collision-filtered: the store's ``[sampling]`` choice, else the
         experiment's, else False (the paper's candidates)."""
-        stored = self._store_settings()
-        if stored is not None and isinstance(stored.get("sampling"), dict):
-            return bool(stored["sampling"].get("collision_free", False))
-        return bool(self.experiment is not None and self.experiment.collision_free)
+        return self.settings.collision_free
 
     def sampling(self) -> tuple[int, int]:
         """``(n_candidates, seed)`` of the candidate sets: the store's when it has them, else
         the experiment's, else the flags'."""
-        return self._store_sampling()
-
-    def _store_sampling(self) -> tuple[int, int]:
-        """``(n_candidates, seed)``: the store's sampling settings when it has them."""
-        stored = self._store_settings()
-        sampling = stored.get("sampling") if stored is not None else None
-        if isinstance(sampling, dict) and "n_candidates" in sampling:
-            return int(sampling["n_candidates"]), int(sampling.get("seed", self.seed))
-        return self.n_candidates, self.seed
+        return self.settings.n_candidates, self.settings.seed
 
     def cached(self, key: Hashable, compute: Callable[[], T]) -> T:
         """Cache an arbitrary per-server value (e.g. gripper display geometry)."""

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 
 from . import (
     compare_cmd,
+    config_cmd,
     data_cmd,
     pose_errors_cmd,
     report_cmd,
@@ -33,6 +34,7 @@ SUBCOMMANDS = [
     status_cmd,
     compare_cmd,
     data_cmd,
+    config_cmd,
 ]
 
 
