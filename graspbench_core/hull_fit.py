@@ -19,6 +19,8 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
+from .surface_distance import signed_point_to_surface_m
+
 __all__ = ["cap_hull", "distance_outside_hulls", "hull_surface_distances", "read_hulls"]
 
 _BOUNDARY_EPS_M = 1e-6
@@ -94,11 +96,7 @@ def hull_surface_distances(
                 keep &= _violation(p, other) > _BOUNDARY_EPS_M
         pts.append(p[keep])
     P = np.concatenate(pts) if pts else np.empty((0, 3))
-    if len(P) == 0:
-        return np.empty(0)
-    closest, dist, tri = trimesh.proximity.closest_point(mesh, P)
-    side = np.einsum("ij,ij->i", P - closest, mesh.face_normals[tri])
-    return np.where(side >= 0.0, dist, -dist)
+    return signed_point_to_surface_m(P, mesh)
 
 
 def distance_outside_hulls(

@@ -36,7 +36,7 @@ import pybullet as pb
 import trimesh
 from numpy.typing import NDArray
 
-from .atomic import atomic_write_text
+from .atomic import atomic_path, atomic_write_text
 from .cache import cache_dir
 from .grippers import GripperSpec
 from .grippers.pybullet_model import GripperModel, load_gripper
@@ -127,39 +127,37 @@ _DECOMPOSE_LOCK = threading.Lock()
 
 def _decompose(mesh: trimesh.Trimesh, name: str, out: Path) -> Path:
     tmp_dir = Path(tempfile.mkdtemp(prefix="graspbench-vhacd-"))
-    tmp_out = out.with_suffix(f".tmp{os.getpid()}-{threading.get_ident()}.obj")
     try:
-        if mesh.is_convex:
-            mesh.export(tmp_out, file_type="obj")
-        else:
-            src = mesh
-            if len(mesh.faces) > VHACD_INPUT_FACES:
-                import fast_simplification
+        with atomic_path(out, fsync=False) as tmp_out:
+            if mesh.is_convex:
+                mesh.export(tmp_out, file_type="obj")
+            else:
+                src = mesh
+                if len(mesh.faces) > VHACD_INPUT_FACES:
+                    import fast_simplification
 
-                v, f = fast_simplification.simplify(
-                    np.asarray(mesh.vertices, dtype=np.float32),
-                    np.asarray(mesh.faces),
-                    1.0 - VHACD_INPUT_FACES / len(mesh.faces),
-                )
-                src = trimesh.Trimesh(vertices=v, faces=f, process=True)
-            src_path, raw_path = tmp_dir / "in.obj", tmp_dir / "vhacd.obj"
-            src.export(src_path, file_type="obj")
-            with _silenced_stdout():
-                pb.vhacd(str(src_path), str(raw_path), str(tmp_dir / "vhacd.log"), **VHACD_PARAMS)
-            raw = _read_obj_hulls(raw_path) if raw_path.is_file() else []
-            if not raw:
+                    v, f = fast_simplification.simplify(
+                        np.asarray(mesh.vertices, dtype=np.float32),
+                        np.asarray(mesh.faces),
+                        1.0 - VHACD_INPUT_FACES / len(mesh.faces),
+                    )
+                    src = trimesh.Trimesh(vertices=v, faces=f, process=True)
+                src_path, raw_path = tmp_dir / "in.obj", tmp_dir / "vhacd.obj"
+                src.export(src_path, file_type="obj")
+                with _silenced_stdout():
+                    log_path = str(tmp_dir / "vhacd.log")
+                    pb.vhacd(str(src_path), str(raw_path), log_path, **VHACD_PARAMS)
+                raw = _read_obj_hulls(raw_path) if raw_path.is_file() else []
+                if not raw:
+                    raise ValueError(f"{name}: convex decomposition (V-HACD) produced no hulls")
+                hulls = refit_hulls(raw, np.asarray(mesh.vertices, dtype=np.float64))
+                _write_obj_hulls(tmp_out, hulls)
+            if not tmp_out.is_file() or "\nv " not in "\n" + tmp_out.read_text():
                 raise ValueError(f"{name}: convex decomposition (V-HACD) produced no hulls")
-            hulls = refit_hulls(raw, np.asarray(mesh.vertices, dtype=np.float64))
-            _write_obj_hulls(tmp_out, hulls)
-        if not tmp_out.is_file() or "\nv " not in "\n" + tmp_out.read_text():
-            raise ValueError(f"{name}: convex decomposition (V-HACD) produced no hulls")
-        tmp_out.replace(out)
     finally:
         for p in tmp_dir.glob("*"):
             p.unlink()
         tmp_dir.rmdir()
-        if tmp_out.exists():
-            tmp_out.unlink()
     log.info("%s: convex decomposition cached at %s", name, out)
     return out
 

@@ -24,6 +24,8 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
+from .atomic import atomic_path
+
 __all__ = ["FPS", "VideoScene", "render_frames", "replay_video", "write_video"]
 
 log = logging.getLogger(__name__)
@@ -205,8 +207,7 @@ def write_video(images: Sequence[Any], path: str | Path, *, fps: int = FPS) -> P
     suffix = path.suffix.lower()
     if suffix not in (".mp4", ".gif"):
         raise ValueError(f"{path}: expected a .mp4 or .gif file name")
-    tmp = path.with_name(f".{path.name}.tmp{suffix}")
-    try:
+    with atomic_path(path, fsync=False) as tmp:
         if suffix == ".gif":
             images[0].save(
                 tmp,
@@ -218,9 +219,6 @@ def write_video(images: Sequence[Any], path: str | Path, *, fps: int = FPS) -> P
             )
         else:
             _write_mp4(images, tmp, fps)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path
 
 

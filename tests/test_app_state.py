@@ -190,19 +190,18 @@ def test_overlay_distance_colouring_is_the_surface_distance() -> None:
         colour_scale_mm,
         distance_coloured,
         overlay_summary,
-        surface_distance_m,
-        surface_distances_mm,
     )
+    from graspbench_core.surface_distance import nearest_sample_distance_m, surface_to_surface_mm
 
     gt = trimesh.creation.icosphere(subdivisions=4, radius=0.05)
     recon = trimesh.creation.icosphere(subdivisions=3, radius=0.052)
-    d = surface_distance_m(recon.vertices, gt)
+    d = nearest_sample_distance_m(recon.vertices, gt)
     np.testing.assert_allclose(d, 0.002, atol=3e-4)  # 2 mm, within the sample spacing
     coloured = distance_coloured(recon, d * 1e3, 4.0)
     c = np.asarray(coloured.visual.vertex_colors)
     assert len(c) == len(recon.vertices)
     np.testing.assert_allclose(c[:, 0], 255 * 0.5, atol=255 * 0.08)  # halfway to red
-    area = surface_distances_mm(recon, gt)  # over the surface: 2 mm everywhere too
+    area = surface_to_surface_mm(recon, gt)  # over the surface: 2 mm everywhere too
     np.testing.assert_allclose(area, 2.0, atol=0.35)
     auto = colour_scale_mm(area)  # the 95th percentile: a sphere 2 mm off is red at ~2 mm
     assert 1.7 < auto < 2.4 and colour_scale_mm(area, 5.0) == 5.0

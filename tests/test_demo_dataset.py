@@ -26,12 +26,9 @@ from graspbench_core.config import load_config
 from graspbench_core.demo.generate import CONFIG_N_CANDIDATES
 from graspbench_core.demo.make import CONFIG_FILE, METADATA_FILE, make_demo
 from graspbench_core.demo.objects import YCBV_OBJECTS, build_proxies, build_proxy
-from graspbench_core.demo.reconstructions import (
-    METHODS,
-    PROFILES,
-    chamfer_distance_mm,
-)
+from graspbench_core.demo.reconstructions import METHODS, PROFILES
 from graspbench_core.pose_errors import te
+from graspbench_core.surface_distance import chamfer_distance_mm
 from graspbench_core.symmetries import symmetry_transforms
 from graspbench_core.tolerances import tol
 from graspbench_core.transforms import rotation_about_axis

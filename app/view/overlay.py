@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 import plotly.graph_objects as go
 import trimesh
-from scipy.spatial import cKDTree
 
 from app.view.scene import distance_rgb
 
@@ -21,8 +20,6 @@ __all__ = [
     "distance_coloured",
     "distance_histogram",
     "overlay_summary",
-    "surface_distance_m",
-    "surface_distances_mm",
 ]
 
 COLOR_SCALE_MM = 5.0
@@ -39,27 +36,6 @@ MIN_AUTO_SCALE_MM = 0.5
 """The automatic range is never below this (mm): a near-perfect mesh is not painted red."""
 
 
-def surface_distance_m(
-    vertices_m: np.ndarray, gt: trimesh.Trimesh, *, n_samples: int = 60_000, seed: int = 0
-) -> np.ndarray:
-    """(V,) distance of each vertex to the GT surface, metres (to dense surface samples: the
-    error is below the sample spacing, ~0.3 mm for a 10 cm object)."""
-    pts, _ = trimesh.sample.sample_surface_even(gt, n_samples, seed=seed)
-    pts = np.vstack([pts, gt.vertices])
-    d, _ = cKDTree(pts).query(np.asarray(vertices_m, dtype=np.float64))
-    return d
-
-
-def surface_distances_mm(
-    recon: trimesh.Trimesh, gt: trimesh.Trimesh, *, n_samples: int = 30_000, seed: int = 0
-) -> np.ndarray:
-    """Distances (mm) from points spread evenly over ``recon``'s surface to the GT surface:
-    area-weighted, so the statistics do not depend on how the mesh is tessellated (the
-    summary and histogram; the colours are per vertex)."""
-    pts, _ = trimesh.sample.sample_surface_even(recon, n_samples, seed=seed)
-    return surface_distance_m(pts, gt, seed=seed) * 1e3
-
-
 def colour_scale_mm(d_mm: np.ndarray, fixed_mm: float | None = None) -> float:
     """The distance that maps to full red: ``fixed_mm``, or the 95th percentile of ``d_mm``
     (at least :data:`MIN_AUTO_SCALE_MM`)."""
@@ -72,13 +48,14 @@ def distance_coloured(recon: trimesh.Trimesh, d_mm: np.ndarray, scale_mm: float)
     """A copy of ``recon`` with vertex colours from blue (on the GT surface) to red (``scale_mm``
     or farther); ``d_mm`` (V,) its vertices' distances to the GT surface."""
     out = trimesh.Trimesh(recon.vertices.copy(), recon.faces.copy(), process=False)
+    assert isinstance(out.visual, trimesh.visual.ColorVisuals)  # a new mesh's visual
     out.visual.vertex_colors = distance_rgb(np.asarray(d_mm), scale_mm)
     return out
 
 
 def overlay_summary(d_mm: np.ndarray, scale_mm: float, *, auto: bool) -> str:
     """One markdown line: mean, median, 95th percentile and max of the area-weighted distances
-    (:func:`surface_distances_mm`), and the colour range."""
+    (:func:`~graspbench_core.surface_distance.surface_to_surface_mm`), and the colour range."""
     how = "95th percentile" if auto else "fixed"
     return (
         f"distance to GT over the surface: mean {np.mean(d_mm):.2f} mm, median "

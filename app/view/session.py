@@ -786,10 +786,12 @@ class ClientSession(TrialController):
             distance_coloured,
             distance_histogram,
             overlay_summary,
-            surface_distance_m,
-            surface_distances_mm,
         )
         from app.view.panels.overlay import CONDITION
+        from graspbench_core.surface_distance import (
+            nearest_sample_distance_m,
+            surface_to_surface_mm,
+        )
 
         choice = getattr(self, "_overlay", None)
         if choice is None or r.instance is None:
@@ -812,11 +814,11 @@ class ClientSession(TrialController):
             gt = self.data.gt_mesh(obj)
             d_mm = self.data.cached(  # per display vertex: the colours
                 ("overlay-distances", method, obj),
-                lambda: surface_distance_m(recon.vertices, gt) * 1e3,
+                lambda: nearest_sample_distance_m(recon.vertices, gt) * 1e3,
             )
             d_area = self.data.cached(  # over the full mesh's surface: the numbers
                 ("overlay-surface-distances", method, obj),
-                lambda: surface_distances_mm(self.data.mesh(method, obj), gt),
+                lambda: surface_to_surface_mm(self.data.mesh(method, obj), gt),
             )
         except (FileNotFoundError, ValueError) as exc:
             self.overlay.show_stats(f"overlay unavailable: {exc}")

@@ -27,7 +27,6 @@ if TYPE_CHECKING:
     from .objects import build_proxy as build_proxy
     from .reconstructions import PROFILES as PROFILES
     from .reconstructions import ArtifactProfile as ArtifactProfile
-    from .reconstructions import chamfer_distance_mm as chamfer_distance_mm
     from .reconstructions import reconstruct_all as reconstruct_all
 
 _WHERE = {
@@ -43,7 +42,6 @@ _WHERE = {
     "build_proxy": "objects",
     "PROFILES": "reconstructions",
     "ArtifactProfile": "reconstructions",
-    "chamfer_distance_mm": "reconstructions",
     "reconstruct_all": "reconstructions",
 }
 

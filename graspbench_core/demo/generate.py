@@ -20,12 +20,13 @@ from ..bop.results import write_results
 from ..bop.scene_camera import CameraEntry, write_scene_camera
 from ..bop.scene_gt import GtEntry, write_scene_gt
 from ..bop.scene_gt_info import GtInfoEntry, write_scene_gt_info
+from ..surface_distance import chamfer_estimate_mm, surface_samples
 from ..symmetries import symmetry_transforms
 from ..transforms import invert
 from .estimates import ESTIMATORS, GtInstance, synthesize_estimates
 from .layout import CONFIG_FILE, DATASET_NAME, DEMO_VERSION, METADATA_FILE, SPLIT
 from .objects import ProxyObject, build_proxies, proxy_diameter_m
-from .reconstructions import PROFILES, chamfer_estimate_mm, reconstruct_all, surface_samples
+from .reconstructions import PROFILES, reconstruct_all
 from .scenes import CAMERA_K, IMAGE_SIZE, make_scenes
 
 __all__ = ["write_dataset"]

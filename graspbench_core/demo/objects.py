@@ -30,6 +30,7 @@ from scipy.optimize import brentq, minimize_scalar
 from scipy.spatial import ConvexHull
 from scipy.spatial.distance import pdist
 
+from ..surface_distance import point_to_surface_m
 from ..transforms import rotation_about_axis
 
 __all__ = [
@@ -814,5 +815,4 @@ def symmetry_deviation_m(
     """
     pts, _ = trimesh.sample.sample_surface(mesh, n_points, seed=seed)
     moved = pts @ np.asarray(R, dtype=np.float64).T
-    _, dist, _ = trimesh.proximity.closest_point(mesh, moved)
-    return float(np.max(dist))
+    return float(np.max(point_to_surface_m(moved, mesh)))

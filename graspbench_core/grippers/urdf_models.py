@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from ..atomic import atomic_write_text
 from ..cache import cache_dir
 from .spec import (
     GRIPPERS_ENV,
@@ -339,9 +340,7 @@ def _write_generated(stem: str, text: str) -> Path:
     text = f"{text.rstrip()}\n<!-- graspbench URDF generator v{GENERATOR_VERSION} -->\n"
     path = gripper_cache_dir() / f"{stem}_{_text_hash(text.encode())}.urdf"
     if not path.is_file() or path.read_text() != text:
-        tmp = path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(text)
-        tmp.replace(path)
+        atomic_write_text(path, text, fsync=False)  # a cache: rebuilt if lost
     return path
 
 
