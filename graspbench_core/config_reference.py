@@ -70,8 +70,8 @@ class ConfigKey:
     example_key: str = ""
     """The key the example file writes (for ``<name>`` keys; empty: :attr:`name`)."""
     commented: bool = False
-    """The example file shows the key commented out (an optional key that needs a path, or one
-    that excludes another)."""
+    """The example file shows the key commented out (an optional key that needs a path, one
+    that excludes another, or a ``[trial]`` setting: uncomment what you change)."""
     attribute: str = ""
     """The :class:`~graspbench_core.config.ExperimentConfig` field that holds the loaded value
     (empty when there is none: the ``[trial]`` settings are in ``trial_overrides``)."""
@@ -401,6 +401,9 @@ def trial_keys() -> tuple[ConfigKey, ...]:
                 meaning,
                 unit=unit,
                 default=f.default,  # type: ignore[arg-type]
+                # commented out: written out, even at its default, a setting enters the store's
+                # config hash, and a file that leaves it out would no longer match the store
+                commented=True,
             )
         )
         if f.name == "object_mass_kg":

@@ -156,9 +156,10 @@ def test_the_complete_example_loads_on_the_real_slice(folder: Path, capsys) -> N
         ("recon->recon", "foundationpose_ngp", "instant_ngp"),
     ]
     assert cfg.gripper_assets is None and cfg.object_mass is None  # commented out
-    # every [trial] setting is written out, each at its default
-    assert set(cfg.trial_settings()) == {f.name for f in dataclasses.fields(TrialSettings)}
-    assert effective_trial_settings(cfg) == TrialSettings()
+    # every [trial] setting is listed commented out, so the example's store hash is a plain
+    # file's: the trial is the default one
+    assert cfg.trial_overrides == () and effective_trial_settings(cfg) == TrialSettings()
+    assert config_hash(cfg) == config_hash(load_config(write(folder, MINIMAL_EXAMPLE, "m.toml")))
     assert cfg.store == (folder / "results_store").resolve() and not cfg.store.exists()
 
 
@@ -172,9 +173,9 @@ def test_the_commented_out_keys_load_when_uncommented(folder: Path) -> None:
     mass = trial.key("object_mass")
     assert mass.commented and mass.example == "ycb"
     text = edit(example_toml(), trial, mass, 'object_mass = "ycb"')
+    both = edit(text, trial, trial.key("object_mass_kg"), "object_mass_kg = 0.2")
     with pytest.raises(ConfigError, match="object_mass: given with object_mass_kg"):
-        load_config(write(folder, text))  # the two exclude each other, as documented
-    text = edit(text, trial, trial.key("object_mass_kg"), None)
+        load_config(write(folder, both))  # the two exclude each other, as documented
     cfg = load_config(write(folder, text))
     # object 1, the master chef can: 414 g in the YCB object set paper
     assert cfg.object_mass == "ycb" and cfg.object_mass_kg(1) == pytest.approx(0.414)
@@ -234,7 +235,7 @@ def test_the_trial_keys_are_the_trial_settings_fields_with_their_defaults() -> N
     for name, default in fields.items():
         key = listed[name]
         assert key.default == default and type(key.default) is type(default), name
-        assert not key.required and not key.commented, name
+        assert not key.required and key.commented, name
         suffixes = [s for s in SUFFIX_UNITS if name.endswith(s)]
         unit = SUFFIX_UNITS[max(suffixes, key=len)] if suffixes else ""
         assert key.unit == unit, (name, key.unit, unit)
@@ -310,6 +311,13 @@ def test_every_documented_default_is_the_one_load_config_applies(folder: Path) -
             if key.attribute:
                 assert getattr(minimal, key.attribute) == as_loaded(key.default), key.name
             if key.commented:
+                if table.name == "trial" and key.name != "object_mass":
+                    # uncommented at its documented default: the same trial as without it
+                    on = edit(full_text, table, key, f"{key.name} = {toml_value(key.default)}")
+                    cfg = load_config(write(folder, on, "uncommented.toml"))
+                    assert dict(cfg.trial_settings())[key.name] == key.default, key.name
+                    assert effective_trial_settings(cfg) == effective_trial_settings(full)
+                    checked += 1
                 continue  # not in the complete example's loaded values
             cfg = load_config(write(folder, edit(full_text, table, key, None), "left_out.toml"))
             if table.name == "trial":
