@@ -51,23 +51,24 @@ import hashlib
 import json
 import logging
 import re
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-try:
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10 (pyproject: tomli there)
-    import tomli as tomllib
+else:  # pragma: no cover - Python 3.10 (pyproject: tomli there)
+    # tomli is installed only on Python 3.10, so a 3.11+ venv cannot resolve it
+    import tomli as tomllib  # pyright: ignore[reportMissingImports]
 
 from .bop.dataset import find_model_file
 from .grippers import GRIPPER_NAMES
 from .meshes import MESH_SUFFIXES
 from .object_masses import resolve_object_mass_kg
-from .results_schema import CONDITIONS
 from .store_settings import StoreSettings, TrialValue
-from .vocabulary import planned_on
+from .vocabulary import CONDITIONS, planned_on
 
 __all__ = [
     "ConfigError",
@@ -636,8 +637,10 @@ def _check_trial_settings(overrides: list[tuple[str, TrialValue]], ld: _Loader) 
     except Exception as exc:  # a broken trial module must not hide config errors
         log.debug("trial settings not checked: %s", exc)
         return
+    # the file's values, of any type: TrialSettings checks each one, naming its field
+    kwargs: dict[str, Any] = dict(overrides)
     try:
-        TrialSettings(**dict(overrides))
+        TrialSettings(**kwargs)
     except ValueError as exc:
         msg = str(exc)
         field = msg.split(":", 1)[0].removeprefix("TrialSettings.")

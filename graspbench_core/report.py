@@ -20,8 +20,8 @@ from . import __version__
 from .atomic import atomic_write_bytes
 from .figures import FigureResult, all_figures
 from .metrics import OUTCOME_SHARE_DEFINITION, candidate_sets
-from .results_schema import OUTCOMES, STAGES
 from .store import ResultsStore
+from .vocabulary import OUTCOMES, STAGES
 
 __all__ = ["ReportFiles", "report_store", "write_report"]
 

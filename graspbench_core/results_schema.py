@@ -51,36 +51,18 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from .vocabulary import (
-    CONDITIONS,
-    OUTCOMES,
-    PHASES,
-    STAGES,
-    TRIAL_OUTCOMES,
-    Condition,
-    RowOutcome,
-    Stage,
-)
+from .vocabulary import CONDITIONS, OUTCOMES, PHASES, STAGES
 
 __all__ = [
     "CATEGORICAL_COLUMNS",
     "COLUMNS",
-    "CONDITIONS",
     "MODEL_SOURCES",
-    "OUTCOMES",
-    "PHASES",
     "POSE_ERROR_COLUMNS",
     "SCHEMA",
-    "STAGES",
-    "TRIAL_OUTCOMES",
-    "Condition",
-    "Outcome",
-    "Stage",
     "empty_rows",
     "to_table",
 ]
 
-Outcome = RowOutcome
 MODEL_SOURCES: tuple[str, ...] = ("real", "packaged", "approximate")
 """Where the gripper model came from (``GripperSpec.model_source``)."""
 POSE_ERROR_COLUMNS: tuple[str, ...] = ("te_mm", "re_deg", "add_mm", "adi_mm", "mssd_mm", "mspd_px")

@@ -53,8 +53,9 @@ import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
 from .atomic import atomic_write, fsync_folder
-from .results_schema import CATEGORICAL_COLUMNS, COLUMNS, OUTCOMES, SCHEMA, STAGES, to_table
+from .results_schema import CATEGORICAL_COLUMNS, COLUMNS, SCHEMA, to_table
 from .store_settings import StoreSettings
+from .vocabulary import OUTCOMES, STAGES
 
 __all__ = [
     "STORE_FORMAT",

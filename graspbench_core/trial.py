@@ -5,7 +5,7 @@ Inputs: a gripper, the physical object mesh at its **true** world pose ``T_w2o``
 pose ``T_w2g`` (for an estimated-pose run: ``T_w2o_est @ T_o2g``, executed on the object at its
 true pose), the grasp width and a :class:`TrialSettings` value.
 
-Phases, in protocol order (``PHASES``):
+Phases, in protocol order (:data:`~graspbench_core.vocabulary.PHASES`):
 
 ``spawn``
     Object at ``T_w2o`` (gravity off: it floats). Gripper open to ``width + open_margin_m``
@@ -93,17 +93,9 @@ from .transforms import (
 )
 from .trial_recording import TrialFrame, TrialRecording
 from .trial_settings import TrialSettings
-from .vocabulary import PHASES, TRIAL_OUTCOMES, Phase, TrialOutcomeName
+from .vocabulary import Phase, TrialOutcomeName
 
-__all__ = [
-    "OUTCOMES",
-    "PHASES",
-    "Outcome",
-    "Phase",
-    "TrialResult",
-    "error_result",
-    "run_trial",
-]
+__all__ = ["TrialResult", "error_result", "run_trial"]
 
 log = logging.getLogger(__name__)
 
@@ -111,16 +103,12 @@ NEAR_QUERY_RADII_M = (0.01, 0.05)
 """``near_query="staged"``: the radii (m) asked before ``far_from_object_m`` (most targets have a
 gripper part within a centimetre of the object; a query's cost grows with its radius)."""
 
-Outcome = TrialOutcomeName
-OUTCOMES = TRIAL_OUTCOMES
-"""Trial outcomes (:data:`graspbench_core.vocabulary.TRIAL_OUTCOMES`)."""
-
 
 @dataclass(frozen=True)
 class TrialResult:
     """What one trial did."""
 
-    outcome: Outcome
+    outcome: TrialOutcomeName
     phase: Phase
     """The phase the trial ended in."""
     n_steps: int
@@ -156,7 +144,7 @@ class TrialResult:
 class _TrialEnd(Exception):  # noqa: N818 - control flow, not an error
     """Ends a trial with an outcome."""
 
-    def __init__(self, outcome: Outcome, reason: str) -> None:
+    def __init__(self, outcome: TrialOutcomeName, reason: str) -> None:
         super().__init__(reason)
         self.outcome = outcome
         self.reason = reason

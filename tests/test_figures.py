@@ -36,7 +36,6 @@ from graspbench_core.figures import (
 from graspbench_core.report import write_report
 from graspbench_core.results_schema import (
     COLUMNS,
-    OUTCOMES,
     POSE_ERROR_COLUMNS,
     empty_rows,
     to_table,
@@ -44,6 +43,7 @@ from graspbench_core.results_schema import (
 from graspbench_core.statistics import instance_correlation_table
 from graspbench_core.store import ResultsStore
 from graspbench_core.synthetic_rows import synthetic_rows
+from graspbench_core.vocabulary import OUTCOMES
 
 INST = ("scene_id", "im_id", "obj_id", "inst", "gripper", "estimator", "condition")
 

@@ -21,8 +21,6 @@ import pytest
 from graspbench_core.results_schema import (
     CATEGORICAL_COLUMNS,
     COLUMNS,
-    OUTCOMES,
-    STAGES,
     to_table,
 )
 from graspbench_core.store import (
@@ -33,6 +31,7 @@ from graspbench_core.store import (
     task_kind,
 )
 from graspbench_core.synthetic_rows import synthetic_rows
+from graspbench_core.vocabulary import OUTCOMES, STAGES
 
 ROW_KEY = ["task_id", "stage", "grasp_id"]
 

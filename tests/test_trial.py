@@ -20,9 +20,10 @@ from graspbench_core.sampling import sample_antipodal_grasps
 from graspbench_core.stages import build_library, evaluate_instance
 from graspbench_core.tolerances import tol
 from graspbench_core.transforms import make_transform
-from graspbench_core.trial import PHASES, run_trial
+from graspbench_core.trial import run_trial
 from graspbench_core.trial_recording import TrialRecording
 from graspbench_core.trial_settings import TrialSettings, reference_settings
+from graspbench_core.vocabulary import PHASES
 
 PARALLEL = [n for n in GRIPPER_NAMES if get_gripper(n).n_fingers == 2]
 R_DOWN = np.diag([1.0, -1.0, -1.0])

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Hashable
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -28,8 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print the store's progress."""
-    from ..results_schema import OUTCOMES
     from ..store import ResultsStore
+    from ..vocabulary import OUTCOMES
 
     store = ResultsStore.open(args.store)
     prog = store.progress()
@@ -120,8 +122,13 @@ def _print_s_est(store) -> None:
     counts, table, robust = _s_est_tables(store)
     if counts.empty:
         return
-    ci = {(r.estimator, r.condition, r.gripper): r for r in table.itertuples(index=False)}
-    ci_r = {(r.estimator, r.condition, r.gripper): r for r in robust.itertuples(index=False)}
+    # the rows are namedtuples of each table's columns, a type the pandas stubs cannot name
+    ci: dict[tuple[Hashable, ...], Any] = {
+        (r.estimator, r.condition, r.gripper): r for r in table.itertuples(index=False)
+    }
+    ci_r: dict[tuple[Hashable, ...], Any] = {
+        (r.estimator, r.condition, r.gripper): r for r in robust.itertuples(index=False)
+    }
     print()
     print("S_est per estimator (mean over instances and grippers; 95 % bootstrap interval over")
     print("instances; missed instances count as 0 under missing=fail, empty G_gt is left out);")
@@ -133,7 +140,7 @@ def _print_s_est(store) -> None:
         "  S_est robust [95 % CI]"
     )
     for (est, cond), grp in counts.groupby(["estimator", "condition"], sort=True):
-        first = next(grp.itertuples(index=False))
+        first: Any = next(grp.itertuples(index=False))
         for r in grp.itertuples(index=False):
             key = (est, cond, r.gripper)
             print(_s_est_line(r, ci.get(key), ci_r.get(key), w))
