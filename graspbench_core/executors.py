@@ -277,7 +277,10 @@ def ray_session(
 ) -> Iterator[None]:
     """Ray initialised for the body (a local instance, or the cluster at ``address``).
 
-    Nested sessions reuse the outer one; only the session that started Ray shuts it down.
+    A local instance keeps its session files (sockets, logs) in ``temp_dir`` when given, else in
+    a scratch folder under the system's temp folder that is removed when the session ends (so
+    nothing piles up, in a results store or in Ray's ``/tmp/ray``). Nested sessions reuse the
+    outer one; only the session that started Ray shuts it down.
     """
     import ray
 
@@ -291,7 +294,10 @@ def ray_session(
     else:
         if workers:
             kwargs["num_cpus"] = worker_count(workers, n_tasks=_UNKNOWN_TASKS)
-        if temp_dir is not None:
+        if temp_dir is None:
+            scratch = Path(tempfile.mkdtemp(prefix="graspbench-ray-"))
+            kwargs["_temp_dir"] = str(scratch)
+        else:
             resolved = temp_dir.resolve()
             if len(str(resolved)) > RAY_TEMP_DIR_MAX_CHARS:
                 short = Path(tempfile.mkdtemp(prefix="gbray-"))

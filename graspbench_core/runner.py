@@ -382,6 +382,7 @@ def run_experiment(
         config_hash=config_hash(cfg),
         settings=cfg.store_settings(),
         allow_mixed=allow_mixed,
+        clean_temp=False,  # a run's first write, under its lock (ResultsStore.run_lock)
     )
     grippers_dir = str(cfg.gripper_assets) if cfg.gripper_assets else None
     expected = _expected_tasks(store)

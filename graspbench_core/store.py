@@ -216,6 +216,9 @@ class ResultsStore:
         self._segment_tasks: dict[str, frozenset[str]] = {}
         self._meta = meta
         self.read_only = read_only
+        self._pending_hash: tuple[str, dict[str, Any]] | None = None
+        """A config hash admitted by ``allow_mixed`` and not yet in store.json: written by
+        :meth:`run_lock` once the lock is held (a refused run changes nothing)."""
 
     # -- opening -----------------------------------------------------------------------------
 
@@ -332,14 +335,26 @@ class ResultsStore:
                 f"hashes to {config_hash}{diff}. Its results would not be comparable: use a new "
                 "output store, or pass --force (allow_mixed=True) to mix them deliberately"
             )
-        if self.read_only:
+        if not self.read_only:
+            self._pending_hash = (config_hash, _settings_json(settings))
+
+    def _record_pending_hash(self) -> None:
+        """Add the admitted config hash to store.json (under the run lock: see :meth:`open`)."""
+        if self._pending_hash is None:
             return
-        log.warning("mixing config hash %s into store %s (had %s)", config_hash, self.root, hashes)
-        meta = dict(self._meta)
-        meta["config_hashes"] = [*hashes, config_hash]
-        meta["settings"] = {**meta.get("settings", {}), config_hash: _settings_json(settings)}
-        _atomic_write_text(self.root / _META, json.dumps(meta, indent=2, sort_keys=True))
-        self._meta = meta
+        config_hash, settings = self._pending_hash
+        self._meta = self._read_meta(self.root / _META)  # another run may have changed it
+        hashes = list(self._meta["config_hashes"])
+        if config_hash not in hashes:
+            log.warning(
+                "mixing config hash %s into store %s (had %s)", config_hash, self.root, hashes
+            )
+            meta = dict(self._meta)
+            meta["config_hashes"] = [*hashes, config_hash]
+            meta["settings"] = {**meta.get("settings", {}), config_hash: settings}
+            _atomic_write_text(self.root / _META, json.dumps(meta, indent=2, sort_keys=True))
+            self._meta = meta
+        self._pending_hash = None
 
     def _clean_temp(self) -> None:
         host = socket.gethostname()
@@ -468,6 +483,11 @@ class ResultsStore:
         ``"replace"`` replaces it atomically (never both: rows are not duplicated).
         """
         self._writable()
+        if self._pending_hash is not None:
+            raise RuntimeError(
+                f"results store {self.root}: a config hash admitted with allow_mixed is written "
+                "under the run lock: write tasks inside run_lock()"
+            )
         final = self.task_path(task_id)
         if not final.exists() and self.is_done(task_id):  # held by a segment
             if if_exists == "skip":
@@ -586,7 +606,9 @@ class ResultsStore:
         One ``graspbench run`` at a time per store: an ``fcntl.flock`` on ``run.lock``, which
         the kernel releases when its holder exits however it exits (SIGKILL included), so a
         stale lock cannot outlive a dead run. The holder's pid, host and start time are written
-        into the file for the message the next run shows.
+        into the file for the message the next run shows. Once it is held, the run's first
+        writes happen: dead writers' temp files go, and a config hash admitted with
+        ``allow_mixed`` is added to store.json (a run the lock refuses changes nothing).
         """
         self._writable()
         path = self.root / _RUN_LOCK
@@ -606,6 +628,9 @@ class ResultsStore:
             fh.write(f"pid {os.getpid()} on {socket.gethostname()} since {_utc_now()}\n")
             fh.flush()
             try:
+                # the first writes of a run, now that it holds the store
+                self._clean_temp()
+                self._record_pending_hash()
                 yield
             finally:
                 fh.seek(0)

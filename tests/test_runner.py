@@ -6,6 +6,7 @@ kill-and-resume path run in the suite.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -232,3 +233,30 @@ def test_a_nan_in_a_cached_set_before_its_library_ran_does_not_abort_the_run(
     summary = run_experiment(cfg, executor="serial")
     assert not summary.tasks_failed and summary.tasks_run["library"] == 1
     pd.testing.assert_frame_equal(_rows(cfg.store), _rows(serial_store))
+
+
+def test_a_run_refused_by_the_lock_changes_nothing_in_the_store(tmp_path: Path) -> None:
+    """While run A holds the store, ``run C --force`` (C = A with other candidates) is refused
+    by the lock and leaves store.json as it was; afterwards ``run C`` without ``--force`` is
+    still refused, naming the changed setting (nothing presented C's results as complete)."""
+    from graspbench_core.config import config_hash
+    from graspbench_core.store import StoreConfigMismatchError, StoreInUseError
+
+    a = load_config(_config(tmp_path, tmp_path, n=20))
+    text = (tmp_path / "store.toml").read_text().replace("n_candidates = 20", "n_candidates = 25")
+    (tmp_path / "c.toml").write_text(text)
+    c = load_config(tmp_path / "c.toml")
+    assert c.store == a.store and config_hash(c) != config_hash(a)
+    held = ResultsStore.open(a.store, config_hash=config_hash(a), settings=a.store_settings())
+    (a.store / ".tmp-otherhost-1-dead").write_text("an unfinished write of another host")
+    before = {p.name: p.read_bytes() for p in a.store.iterdir() if p.is_file()}
+    with held.run_lock():
+        with pytest.raises(StoreInUseError, match="in use by another graspbench run"):
+            run_experiment(c, executor="serial", allow_mixed=True)
+        after = {p.name: p.read_bytes() for p in a.store.iterdir() if p.is_file()}
+        assert {k: v for k, v in after.items() if k != "run.lock"} == {
+            k: v for k, v in before.items() if k != "run.lock"
+        }
+    assert json.loads((a.store / "store.json").read_text())["config_hashes"] == [config_hash(a)]
+    with pytest.raises(StoreConfigMismatchError, match=r"sampling\.n_candidates: 20 -> 25"):
+        run_experiment(c, executor="serial")

@@ -176,7 +176,11 @@ def test_config_hash_guard(tmp_path: Path) -> None:
     with pytest.raises(StoreConfigMismatchError, match=r"h1.*h2.*sampling\.seed: 1 -> 2.*--force"):
         ResultsStore.open(path, config_hash="h2", settings={"sampling": {"seed": 2}})
     store = ResultsStore.open(path, config_hash="h2", allow_mixed=True)
-    assert store.config_hashes == ("h1", "h2")
+    assert store.config_hashes == ("h1",)  # admitted, written once the run holds the store
+    with pytest.raises(RuntimeError, match="inside run_lock"):
+        store.write_task("t", synthetic_rows(seed=1).iloc[:0].assign(task_id="t"))
+    with store.run_lock():
+        assert store.config_hashes == ("h1", "h2")
     assert ResultsStore.open(path, config_hash="h2").config_hashes == ("h1", "h2")
     assert json.loads((path / "store.json").read_text())["config_hashes"] == ["h1", "h2"]
 

@@ -38,6 +38,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="run the gt trials of an instance in every evaluation task instead of once per "
         "(instance, gripper, library) for all estimators and conditions (same rows, slower)",
     )
+    p.add_argument(
+        "--ray-temp-dir",
+        type=Path,
+        default=None,
+        help="where a local Ray instance keeps its session files and logs, kept after the run "
+        "(default: a scratch folder in the system temp folder, removed when the run ends)",
+    )
     p.set_defaults(func=run)
 
 
@@ -57,9 +64,11 @@ class _Progress:
             self.bar = tqdm(
                 total=ev.tasks_total, desc=f"{ev.stage:>7}", unit="task", file=sys.stdout
             )
-        self.bar.update(ev.tasks_done - self.bar.n)
+        bar = self.bar
+        assert bar is not None  # made when the stage began
+        bar.update(ev.tasks_done - bar.n)
         rate = ev.trials / ev.elapsed_s if ev.elapsed_s > 0 else 0.0
-        self.bar.set_postfix_str(f"{ev.trials} trials, {rate:.1f} trials/s")
+        bar.set_postfix_str(f"{ev.trials} trials, {rate:.1f} trials/s")
 
     def close(self) -> None:
         if self.bar is not None:
@@ -89,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
             allow_mixed=args.force,
             progress=bar,
             share_gt=args.share_gt,
-            ray_temp_dir=cfg.store / "ray" if args.executor == "ray" and not args.address else None,
+            ray_temp_dir=args.ray_temp_dir,
         )
     finally:
         bar.close()
