@@ -235,3 +235,35 @@ def test_serve_refuses_a_bad_experiment_file_as_run_does(tmp_path: Path, capsys)
     assert serve_err.split(":", 1)[1] == run_err.split(":", 1)[1]
     assert main(["serve", str(cfg), "--dataset", str(tmp_path)]) == 1
     _one_line_error(capsys, "--dataset", "cannot be combined")
+
+
+def test_an_output_that_is_an_input_is_refused_and_the_input_kept(
+    ycbv_dir: Path, grippers_dir: Path, grasps_npz: Path, tmp_path: Path, capsys
+) -> None:
+    """``pose-errors --out X --results X`` (and the like) would overwrite the input: refused,
+    naming both options, with the input byte for byte as it was (also through a symlink)."""
+    from .conftest import POSE_RESULTS
+
+    results = tmp_path / "gdrnppso_ycbv-test.csv"
+    results.write_bytes((POSE_RESULTS / "gdrnppso_ycbv-test.csv").read_bytes())
+    before = results.read_bytes()
+    link = tmp_path / "link.csv"
+    link.symlink_to(results)
+    for out in (results, link):
+        argv = ["pose-errors", "--dataset", str(ycbv_dir), "--results", str(results)]
+        assert main([*argv, "--out", str(out)]) == 1
+        _one_line_error(capsys, "--out", "--results input")
+        assert results.read_bytes() == before
+    # sample --out onto its own mesh, trial --record onto its grasps
+    mesh = tmp_path / MESH
+    mesh.write_bytes((ycbv_dir / "models" / MESH).read_bytes())
+    argv = ["sample", "--mesh", str(mesh), "--gripper", "franka", "--grippers", str(grippers_dir)]
+    assert main([*argv, "--out", str(mesh)]) == 1
+    _one_line_error(capsys, "--out", "--mesh input")
+    assert mesh.read_bytes() == (ycbv_dir / "models" / MESH).read_bytes()
+    grasps = grasps_npz.read_bytes()
+    argv = ["trial", "--mesh", str(mesh), "--gripper", "franka", "--grippers", str(grippers_dir)]
+    argv += ["--grasps", str(grasps_npz), "--grasp-id", "0"]
+    assert main([*argv, "--record", str(grasps_npz)]) == 1
+    _one_line_error(capsys, "--record", "--grasps input")
+    assert grasps_npz.read_bytes() == grasps

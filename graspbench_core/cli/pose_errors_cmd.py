@@ -6,6 +6,8 @@ import argparse
 import time
 from pathlib import Path
 
+from .common import check_output_file
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -37,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
     suffix = args.out.suffix.lower()
     if suffix not in (".csv", ".parquet"):
         raise ValueError(f"--out {args.out}: expected a .csv or .parquet file name")
+    check_output_file(args.out, option="--out", inputs={"--results": args.results})
     try:
         _, dataset_name, split = parse_results_name(args.results)
         if split != args.split:

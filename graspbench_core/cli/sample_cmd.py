@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"-n must be >= 1, got {args.n_candidates}")
     if args.out.is_dir():  # a folder: the set goes inside it, named after mesh and gripper
         args.out = args.out / f"{args.mesh.stem}_{args.gripper}.npz"
-    check_output_file(args.out, option="--out")
+    check_output_file(args.out, option="--out", inputs={"--mesh": args.mesh})
     mesh = load_object_mesh(args.mesh, file_units=args.mesh_units)
     spec = resolve_gripper(args.gripper, grippers_dir=args.grippers)
     t0 = time.perf_counter()

@@ -212,10 +212,12 @@ def run(args: argparse.Namespace) -> int:
     from ..trial import run_trial
     from ..trial_settings import TrialSettings
 
+    inputs = {"--mesh": args.mesh, "--grasps": args.grasps}
     if args.record is not None:  # before the trial: a bad destination must not waste it
-        check_output_file(args.record, option="--record")
+        check_output_file(args.record, option="--record", inputs=inputs)
     if args.video is not None:
-        check_output_file(args.video, option="--video")
+        inputs["--record"] = args.record
+        check_output_file(args.video, option="--video", inputs=inputs)
         if args.video.suffix.lower() not in (".mp4", ".gif"):
             raise ValueError(f"--video {args.video}: expected a .mp4 or .gif file name")
     mesh, spec, grasps = _load(args)
