@@ -28,6 +28,7 @@ from typing import Any
 from .config import MAX_CANDIDATES, MAX_INT32
 from .grippers import GRIPPER_NAMES
 from .meshes import MESH_SUFFIXES
+from .tolerances import tol
 from .vocabulary import CONDITIONS
 
 __all__ = [
@@ -372,8 +373,12 @@ def _trial_type(settings_cls: type, name: str, default: object, hint: object) ->
         low = 0 if accepts(0) else 1
         return f"integer {low} .. {MAX_INT32:,}"
     if isinstance(default, float):
+        bounded = {"time_step_s": (tol.min_time_step_s, tol.max_time_step_s)}
+        if name in bounded:
+            lo, hi = bounded[name]
+            return f"float {lo:g} .. {hi:g}"
         if not accepts(0.0):
-            return "float > 0"
+            return "float < 0" if accepts(-1.0) else "float > 0"
         if not accepts(-1.0):
             return "float >= 0"
         return "float"

@@ -11,9 +11,11 @@ import hashlib
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import trimesh
+from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.distance import pdist
 
@@ -26,6 +28,7 @@ __all__ = [
     "mesh_content_hash",
     "mesh_diameter",
     "mesh_name",
+    "require_physical_mesh",
 ]
 
 log = logging.getLogger(__name__)
@@ -93,8 +96,52 @@ def check_mesh(mesh: trimesh.Trimesh) -> MeshReport:
         n_faces=len(mesh.faces),
         n_degenerate_faces=degenerate,
         volume_m3=_volume_m3(mesh),
-        extents_m=tuple(float(x) for x in mesh.extents) if len(mesh.vertices) else (0.0, 0.0, 0.0),
+        extents_m=_xyz(mesh.extents) if len(mesh.vertices) else (0.0, 0.0, 0.0),
     )
+
+
+def require_physical_mesh(mesh: trimesh.Trimesh, *, where: str | None = None) -> None:
+    """Refuse (``ValueError`` naming ``where``, default the mesh's file) a mesh in metres that
+    cannot stand for a physical object: no faces, a non-finite vertex, or thinner than
+    ``tol.min_object_thickness_m`` along its thinnest principal axis (flat or collapsed).
+    Open meshes pass (real reconstructions are open; :func:`check_mesh` reports them)."""
+    name = where or mesh_name(mesh, "mesh")
+    if len(mesh.faces) == 0:
+        raise ValueError(f"{name}: mesh has no triangle faces")
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    _require_finite(vertices, name)
+    thickness_m = thinnest_extent_m(vertices)
+    if thickness_m < tol.min_object_thickness_m:
+        raise ValueError(
+            f"{name}: the mesh is flat ({thickness_m * 1000:.3g} mm thick along its thinnest "
+            f"axis, at least {tol.min_object_thickness_m * 1000:g} mm expected): a physics "
+            "object needs a volume"
+        )
+
+
+def thinnest_extent_m(vertices: np.ndarray) -> float:
+    """Extent of the vertices along their thinnest principal axis (0 for a flat or collinear
+    set; the vertices' units)."""
+    if len(vertices) < 4:
+        return 0.0
+    centred = vertices - vertices.mean(axis=0)
+    _, _, axes = np.linalg.svd(centred, full_matrices=False)
+    proj = centred @ axes.T
+    return float(np.min(proj.max(axis=0) - proj.min(axis=0))) if proj.shape[1] == 3 else 0.0
+
+
+def _require_finite(vertices: np.ndarray, name: str) -> None:
+    bad = np.flatnonzero(~np.isfinite(vertices).all(axis=1))
+    if len(bad):
+        raise ValueError(
+            f"{name}: vertex {int(bad[0])} of {len(vertices)} is {vertices[bad[0]].tolist()} "
+            f"({len(bad)} non-finite vertices); expected finite coordinates"
+        )
+
+
+def _xyz(v: ArrayLike) -> tuple[float, float, float]:
+    x, y, z = np.asarray(v, dtype=np.float64).tolist()
+    return (x, y, z)
 
 
 def load_object_mesh(
@@ -130,15 +177,15 @@ def load_object_mesh(
         raise ValueError(f"{path}: unsupported mesh format (expected one of {MESH_SUFFIXES})")
     if file_units not in ("mm", "m"):
         raise ValueError(f"file_units must be 'mm' or 'm', got {file_units!r}")
-    try:
-        loaded = trimesh.load(path, force="mesh", process=True)
+    try:  # unprocessed first: processing drops NaN vertices (and their faces) silently
+        raw = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:
         raise ValueError(f"{path}: cannot read mesh: {exc}") from exc
-    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+    if not isinstance(raw, trimesh.Trimesh) or len(raw.faces) == 0:
         raise ValueError(f"{path}: mesh has no triangle faces")
+    _require_finite(np.asarray(raw.vertices), str(path))
+    loaded = trimesh.Trimesh(vertices=raw.vertices, faces=raw.faces, process=True)
     mesh = trimesh.Trimesh(vertices=loaded.vertices, faces=loaded.faces, process=True)
-    if not np.all(np.isfinite(mesh.vertices)):
-        raise ValueError(f"{path}: mesh has NaN or inf vertex coordinates")
     if expected_diameter_mm is not None and expected_diameter_mm > 0:
         d_file = mesh_diameter(mesh.vertices)
         d_expected_file_units = (
@@ -158,6 +205,7 @@ def load_object_mesh(
     scale = 1e-3 if file_units == "mm" else 1.0
     mesh.apply_scale(scale)
     mesh.metadata["file_path"] = str(path)  # for messages about this mesh (see mesh_name)
+    require_physical_mesh(mesh)
     report = check_mesh(mesh)
     if report.problems():  # the sampler warns where it matters; pose errors do not care
         log.info("%s: %s", path, "; ".join(report.problems()))
@@ -182,10 +230,28 @@ def decimated(mesh: trimesh.Trimesh, max_faces: int) -> trimesh.Trimesh:
     fast-simplification; for display and rendering: physics keeps the full mesh)."""
     if len(mesh.faces) <= max_faces:
         return mesh.copy()
-    import fast_simplification
-
     v = np.asarray(mesh.vertices, dtype=np.float32)
     f = np.asarray(mesh.faces)
     reduction = min(0.99, 1.0 - max_faces / len(f))
-    v2, f2 = fast_simplification.simplify(v, f, reduction)
+    v2, f2 = simplify_arrays(v, f, reduction)
     return trimesh.Trimesh(vertices=np.asarray(v2, dtype=np.float64), faces=f2, process=False)
+
+
+def simplify_arrays(
+    vertices: ArrayLike, faces: ArrayLike, target_reduction: float
+) -> tuple[NDArray[np.float64], NDArray[np.int32]]:
+    """fast-simplification's quadric decimation of ``vertices`` (V, 3) and ``faces`` (F, 3),
+    removing about ``target_reduction`` of the faces: the new (V', 3) vertices (float64; the
+    input's precision) and (F', 3) faces.
+
+    Its annotations are narrower and other than what it does: it takes any (V, 3) numbers and
+    (F, 3) indices and converts them, returns int32 faces (annotated int64), and its return
+    type does not follow ``return_collapses`` (left False here: two arrays)."""
+    import fast_simplification
+
+    out = fast_simplification.simplify(
+        vertices,  # pyright: ignore[reportArgumentType] - converted by simplify (any numbers)
+        faces,  # pyright: ignore[reportArgumentType] - int32 or int64 (or converted)
+        target_reduction,
+    )
+    return cast("tuple[NDArray[np.float64], NDArray[np.int32]]", out)

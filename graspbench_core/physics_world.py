@@ -40,8 +40,7 @@ from .atomic import atomic_path, atomic_write_text
 from .cache import cache_dir
 from .grippers import GripperSpec
 from .grippers.pybullet_model import GripperModel, load_gripper
-from .meshes import mesh_content_hash, mesh_name
-from .tolerances import tol
+from .meshes import mesh_content_hash, mesh_name, require_physical_mesh, simplify_arrays
 from .transforms import make_transform, matrix_to_quat_xyzw, quat_xyzw_to_matrix
 
 __all__ = [
@@ -86,29 +85,13 @@ def _silenced_stdout() -> Iterator[None]:
         os.close(saved)
 
 
-def _thinnest_extent_m(vertices: np.ndarray) -> float:
-    """Extent of the vertices along their thinnest principal axis (0 for a flat mesh)."""
-    centred = vertices - vertices.mean(axis=0)
-    _, _, axes = np.linalg.svd(centred, full_matrices=False)
-    proj = centred @ axes.T
-    return float(np.min(proj.max(axis=0) - proj.min(axis=0))) if proj.shape[1] == 3 else 0.0
-
-
 def convex_decomposition(mesh: trimesh.Trimesh, *, name: str = "mesh") -> Path:
     """OBJ file with the convex decomposition of ``mesh`` (metres, object frame), cached.
 
     Raises ``ValueError`` naming ``name`` when the mesh has no faces, NaN vertices, no thickness
     (a flat mesh: V-HACD would not return on it) or when V-HACD yields nothing.
     """
-    if len(mesh.faces) == 0 or not np.all(np.isfinite(mesh.vertices)):
-        raise ValueError(f"{name}: cannot decompose a mesh without faces or with NaN vertices")
-    thickness_m = _thinnest_extent_m(np.asarray(mesh.vertices, dtype=np.float64))
-    if thickness_m < tol.min_object_thickness_m:
-        raise ValueError(
-            f"{name}: the mesh is flat ({thickness_m * 1000:.3g} mm thick along its thinnest "
-            f"axis, at least {tol.min_object_thickness_m * 1000:g} mm expected): a physics "
-            "object needs a volume"
-        )
+    require_physical_mesh(mesh, where=name)
     params_key = "-".join(f"{k}{v}" for k, v in sorted(VHACD_PARAMS.items()))
     key = f"{mesh_content_hash(mesh)}-f{VHACD_INPUT_FACES}-{params_key}-{_DECOMPOSITION_VERSION}"
     out = _cache_root() / f"{key}.obj"
@@ -134,9 +117,7 @@ def _decompose(mesh: trimesh.Trimesh, name: str, out: Path) -> Path:
             else:
                 src = mesh
                 if len(mesh.faces) > VHACD_INPUT_FACES:
-                    import fast_simplification
-
-                    v, f = fast_simplification.simplify(
+                    v, f = simplify_arrays(
                         np.asarray(mesh.vertices, dtype=np.float32),
                         np.asarray(mesh.faces),
                         1.0 - VHACD_INPUT_FACES / len(mesh.faces),
@@ -195,8 +176,8 @@ def refit_hulls(
                 h = trimesh.convex.convex_hull(v)
                 solid = bool(h.volume > 0)
         except Exception:  # qhull refuses degenerate point sets
-            solid = False
-        if solid:
+            h, solid = None, False
+        if h is not None and solid:
             hulls.append(h)
         else:  # a flat or degenerate V-HACD hull is not a solid: dropped
             log.debug("skipped a degenerate V-HACD hull of %d vertices", len(v))
@@ -273,6 +254,7 @@ class PhysicsWorld:
         *,
         name: str = "object",
     ) -> None:
+        require_physical_mesh(mesh, where=name)
         self.params = params
         self.gripper_spec = gripper
         self.mesh_hash = mesh_content_hash(mesh)

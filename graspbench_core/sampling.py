@@ -78,7 +78,13 @@ from numpy.typing import NDArray
 
 from .grasps import GraspSet
 from .grippers import GripperSpec, get_gripper
-from .meshes import check_mesh, load_object_mesh, mesh_content_hash
+from .meshes import (
+    check_mesh,
+    load_object_mesh,
+    mesh_content_hash,
+    mesh_name,
+    require_physical_mesh,
+)
 from .tolerances import tol
 
 __all__ = [
@@ -140,7 +146,9 @@ class _Rays:
         self.normals = normals
         self._scene = None
         try:
-            from embreex import rtcore_scene
+            # imported as a module: to a type checker `from embreex import rtcore_scene` is the
+            # package's module __getattr__, a str (the submodule is compiled, without stubs)
+            import embreex.rtcore_scene as rtcore_scene
             from embreex.mesh_construction import TriangleMesh
         except ImportError:  # pragma: no cover - embreex is a dependency on x86_64
             from trimesh.ray.ray_triangle import RayMeshIntersector
@@ -353,6 +361,7 @@ def sample_antipodal_grasps(
     if not isinstance(mesh, trimesh.Trimesh):
         raise ValueError(f"mesh: expected a trimesh.Trimesh or a mesh file, got {type(mesh)}")
     name = mesh_source or "mesh (given as a Trimesh)"
+    require_physical_mesh(mesh, where=mesh_name(mesh, name))
     spec = resolve_gripper(gripper, grippers_dir=grippers_dir)
     if n_candidates < 1:
         raise ValueError(f"n_candidates must be >= 1, got {n_candidates}")

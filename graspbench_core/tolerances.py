@@ -29,6 +29,13 @@ class Tolerances:
     continuous_symmetry_step_deg: float = 1.0
     """Angular step used to sample continuous symmetry axes for MSSD / MSPD (degrees)."""
 
+    min_time_step_s: float = 1e-5
+    """Shortest physics step a trial accepts (s): below it a trial takes hours."""
+
+    max_time_step_s: float = 0.02
+    """Longest physics step a trial accepts (s): above it contacts between a finger and the
+    object are not resolved (the object is inside the finger within one step)."""
+
     degenerate_face_rel: float = 1e-7
     """A mesh face is degenerate when its area is below ``(degenerate_face_rel * L)²``, ``L`` the
     mesh's largest bounding-box extent (scale-free)."""

@@ -162,6 +162,17 @@ class TrialSettings:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"TrialSettings.{name}: expected an integer >= 1, got {v!r}")
+        if not (math.isfinite(self.gravity_m_s2) and self.gravity_m_s2 < 0):
+            raise ValueError(
+                "TrialSettings.gravity_m_s2: expected a negative number (gravity along -z, "
+                f"down: -9.81 on Earth), got {self.gravity_m_s2!r}"
+            )
+        lo, hi = tol.min_time_step_s, tol.max_time_step_s
+        if not lo <= self.time_step_s <= hi:
+            raise ValueError(
+                f"TrialSettings.time_step_s: expected a physics step of {lo:g} to {hi:g} s "
+                f"(PyBullet's default 1/240 s), got {self.time_step_s!r}"
+            )
         if self.dropped_clearance_m < self.contact_distance_m:
             raise ValueError(
                 f"TrialSettings.dropped_clearance_m: expected at least contact_distance_m "

@@ -267,3 +267,72 @@ def test_an_output_that_is_an_input_is_refused_and_the_input_kept(
     assert main([*argv, "--record", str(grasps_npz)]) == 1
     _one_line_error(capsys, "--record", "--grasps input")
     assert grasps_npz.read_bytes() == grasps
+
+
+def _ply_with_a_nan_vertex(tmp_path: Path, ycbv_dir: Path) -> Path:
+    """The real obj 2 mesh as ASCII PLY with one coordinate of vertex 7 replaced by nan."""
+    import trimesh
+
+    mesh = trimesh.load(ycbv_dir / "models" / MESH, force="mesh", process=False)
+    text = mesh.export(file_type="ply", encoding="ascii")
+    text = text.decode() if isinstance(text, bytes) else text
+    head, body = text.split("end_header\n", 1)
+    rows = body.split("\n")
+    values = rows[7].split()
+    values[1] = "nan"
+    rows[7] = " ".join(values)
+    out = tmp_path / "nan_vertex.ply"
+    out.write_text(head + "end_header\n" + "\n".join(rows))
+    return out
+
+
+def test_a_mesh_with_a_nan_vertex_is_refused_before_sampling_and_trials(
+    ycbv_dir: Path, grippers_dir: Path, grasps_npz: Path, tmp_path: Path, capsys
+) -> None:
+    """Processing would drop the vertex and its faces (a hole) without a word: refused when
+    read, naming the file and the vertex; in memory, by the sampler and the trial too."""
+    import numpy as np
+
+    from graspbench_core import get_gripper, run_trial, sample_antipodal_grasps
+    from graspbench_core.meshes import load_object_mesh
+
+    bad = _ply_with_a_nan_vertex(tmp_path, ycbv_dir)
+    argv = ["sample", "--mesh", str(bad), "--gripper", "franka", "--grippers", str(grippers_dir)]
+    assert main([*argv, "--out", str(tmp_path / "g.npz")]) == 1
+    _one_line_error(capsys, str(bad), "vertex 7 of", "expected finite coordinates")
+    assert not (tmp_path / "g.npz").exists()
+    argv = ["trial", "--mesh", str(bad), "--gripper", "franka", "--grippers", str(grippers_dir)]
+    assert main([*argv, "--grasps", str(grasps_npz), "--grasp-id", "0"]) == 1
+    _one_line_error(capsys, str(bad), "vertex 7 of")
+    good = load_object_mesh(ycbv_dir / "models" / MESH)
+    broken = good.copy()
+    broken.vertices[3] = [np.nan, 0.0, 0.0]
+    spec = get_gripper("franka", grippers_dir=grippers_dir)
+    with pytest.raises(ValueError, match=r"vertex 3 of .* expected finite coordinates"):
+        sample_antipodal_grasps(broken, spec, n_candidates=4)
+    with pytest.raises(ValueError, match="vertex 3 of"):
+        run_trial(spec, broken, np.eye(4), np.eye(4), 0.04)
+
+
+@pytest.mark.parametrize(
+    ("setting", "value", "expected"),
+    [
+        ("gravity_m_s2", "9.81", "expected a negative number"),
+        ("gravity_m_s2", "nan", "expected a negative number"),
+        ("time_step_s", "10.0", r"expected a physics step of 1e-05 to 0\.02 s"),
+        ("time_step_s", "1e-9", r"expected a physics step of 1e-05 to 0\.02 s"),
+    ],
+)
+def test_physically_impossible_trial_settings_are_refused_at_load(
+    tmp_path: Path, setting: str, value: str, expected: str
+) -> None:
+    from graspbench_core.config import ConfigError, load_config
+
+    from .conftest import experiment_toml
+
+    path = experiment_toml(
+        tmp_path / "exp.toml", store=tmp_path / "s", extra=f"[trial]\n{setting} = {value}\n"
+    )
+    with pytest.raises(ConfigError, match=expected) as err:
+        load_config(path)
+    assert err.value.key == f"trial.{setting}" and "exp.toml:" in str(err.value)

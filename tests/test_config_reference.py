@@ -243,13 +243,22 @@ def test_the_trial_keys_are_the_trial_settings_fields_with_their_defaults() -> N
 
 
 def test_the_documented_trial_ranges_are_the_ones_load_config_enforces(folder: Path) -> None:
-    """Each float setting documented ``> 0`` refuses 0, ``>= 0`` accepts 0 and refuses -1."""
+    """Each float setting documented ``> 0`` refuses 0, ``>= 0`` accepts 0 and refuses -1,
+    ``< 0`` refuses 0, ``lo .. hi`` accepts its ends and refuses beyond them."""
     trial = TABLES["trial"]
     for key in trial.keys:
-        bad = {"float > 0": 0.0, "float >= 0": -1.0}.get(key.type)
-        good = {"float >= 0": 0.0}.get(key.type)
+        bad = {"float > 0": 0.0, "float >= 0": -1.0, "float < 0": 0.0}.get(key.type)
+        good = {"float >= 0": 0.0, "float < 0": -1.0}.get(key.type)
         if key.type.startswith("integer 1 .."):
             bad = 0
+        if key.type.startswith("float ") and " .. " in key.type:
+            lo, hi = (float(x) for x in key.type.removeprefix("float ").split(" .. "))
+            for value in (lo / 2, hi * 2):
+                text = edit(example_toml(), trial, key, f"{key.name} = {toml_value(value)}")
+                with pytest.raises(ConfigError) as err:
+                    load_config(write(folder, text))
+                assert err.value.key == f"trial.{key.name}", str(err.value)
+            bad, good = None, hi
         if bad is None and good is None:
             continue
         if bad is not None:

@@ -261,17 +261,22 @@ def test_meshes_without_volume_or_area_raise_value_error(spec_of):
         faces=[[0, 1, 2], [0, 2, 3]],
         process=False,
     )
-    with pytest.raises(ValueError, match=r"no antipodal grasp candidate.*no_opposite_hit 2000"):
+    # refused before sampling: a physics object needs a volume
+    with pytest.raises(ValueError, match=r"the mesh is flat \(0 mm thick"):
         sample_antipodal_grasps(sheet, spec, n_candidates=5, seed=0, max_surface_points=2000)
     flat = trimesh.Trimesh(
         vertices=[[0, 0, 0], [1, 0, 0], [2, 0, 0]], faces=[[0, 1, 2]], process=False
     )
-    with pytest.raises(ValueError, match="no surface area"):
+    with pytest.raises(ValueError, match="the mesh is flat"):
         sample_antipodal_grasps(flat, spec, n_candidates=5)
-    with pytest.raises(ValueError, match="no faces"):
+    with pytest.raises(ValueError, match="no triangle faces"):
         sample_antipodal_grasps(trimesh.Trimesh(), spec, n_candidates=5)
+    # a solid no candidate fits: too wide for the jaws everywhere
+    big = trimesh.creation.box(extents=(0.5, 0.5, 0.5))
+    with pytest.raises(ValueError, match=r"no antipodal grasp candidate.*width_too_large 2000"):
+        sample_antipodal_grasps(big, spec, n_candidates=5, seed=0, max_surface_points=2000)
     with pytest.raises(ValueError, match="mu must be"):
-        sample_antipodal_grasps(sheet, spec, mu=0.0)
+        sample_antipodal_grasps(big, spec, mu=0.0)
 
 
 def test_unknown_gripper_lists_known_ones():

@@ -240,7 +240,7 @@ def test_bad_inputs_give_error_with_reason(grippers_dir):
     assert r.outcome == "error" and "width_m" in r.reason
     with pytest.raises(ValueError, match="object_friction"):
         TrialSettings(object_friction=-1)
-    with pytest.raises(ValueError, match="without faces"):
+    with pytest.raises(ValueError, match="no triangle faces"):
         convex_decomposition(trimesh.Trimesh(), name="empty.ply")
 
 
@@ -398,7 +398,10 @@ def test_a_flat_mesh_is_a_clear_error_and_the_batch_goes_on(grippers_dir, tmp_pa
     )
     path = tmp_path / "flat.ply"
     square.export(path)
-    flat = load_object_mesh(path, file_units="m")
+    with pytest.raises(ValueError, match=r"flat.ply: the mesh is flat \(0 mm thick"):
+        load_object_mesh(path, file_units="m")  # refused when read
+    flat = square.copy()
+    flat.metadata["file_path"] = str(path)
     with pytest.raises(ValueError, match=r"flat.ply: the mesh is flat \(0 mm thick"):
         convex_decomposition(flat, name=str(path))
     spec = get_gripper("franka", grippers_dir=grippers_dir)
