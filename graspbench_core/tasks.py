@@ -19,12 +19,13 @@ import dataclasses
 import logging
 import time
 from dataclasses import dataclass
-from typing import Any
+from pathlib import Path
+from typing import Any, SupportsInt, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .bop import BopDataset, match_estimates, read_results
+from .bop import BopDataset, InstanceMatch, distance_problems, match_estimates, read_results
 from .bop.dataset import Instance
 from .config import ExperimentConfig
 from .grasps import store_candidates_path
@@ -205,7 +206,9 @@ def match_instances(
         key = str(est_spec.results)
         if key not in estimates_cache:
             estimates_cache[key] = read_results(est_spec.results)
-        for match in match_estimates(instances, estimates_cache[key]):
+        matches = match_estimates(instances, estimates_cache[key])
+        _refuse_unit_errors(matches, est_spec.results)
+        for match in matches:
             inst = match.instance
             if match.estimate is None:
                 missed += 1
@@ -238,6 +241,13 @@ def match_instances(
         time.perf_counter() - t0,
     )
     return out, missed
+
+
+def _refuse_unit_errors(matches: list[InstanceMatch], source: Path) -> None:
+    problems = distance_problems(matches, source=source)
+    if problems:
+        more = f" (and {len(problems) - 1} more rows)" if len(problems) > 1 else ""
+        raise ValueError(problems[0] + more)
 
 
 def plan_eval_tasks(
@@ -331,7 +341,8 @@ def library_successes(
         for (source, gripper, obj_id), grp in table.groupby(
             ["mesh_source", "gripper", "obj_id"], observed=True
         ):
-            out[(str(source), str(gripper), int(obj_id))] = tuple(
+            # a group key's obj_id is a value of the integer column (stubs: Hashable)
+            out[(str(source), str(gripper), int(cast(SupportsInt, obj_id)))] = tuple(
                 sorted(int(g) for g in grp["grasp_id"])
             )
     return out

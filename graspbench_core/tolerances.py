@@ -138,6 +138,11 @@ class Tolerances:
     camera_distance_max_mm: float = 50_000.0
     """... and farther than this, in micrometres or another wrong unit (mm)."""
 
+    estimate_distance_ratio: float = 100.0
+    """An estimate whose distance from the camera differs from its GT instance's by more than
+    this factor (either way) is a row in the wrong unit (metres among millimetres: 1000x), not
+    a bad estimate (a wrong estimate is off by centimetres, at most a few times the distance)."""
+
     pushed_away_m: float = 5e-3
     """A ``no_contact`` trial whose object moved farther than this while the gripper closed was
     pushed away by the part that touched it (the explanation says so; metres)."""

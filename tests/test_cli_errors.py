@@ -336,3 +336,34 @@ def test_physically_impossible_trial_settings_are_refused_at_load(
     with pytest.raises(ConfigError, match=expected) as err:
         load_config(path)
     assert err.value.key == f"trial.{setting}" and "exp.toml:" in str(err.value)
+
+
+def test_one_row_in_metres_among_millimetres_is_named_by_line(
+    ycbv_dir: Path, tmp_path: Path, capsys
+) -> None:
+    """The real GDRNPP file with the t of its line 3 in metres: the file's median stays
+    plausible, so only the row against its GT instance shows it; pose-errors and run refuse
+    naming the line, data check reports it."""
+    from graspbench_core.config import load_config
+    from graspbench_core.runner import run_experiment
+
+    from .conftest import POSE_RESULTS, experiment_toml
+
+    lines = (POSE_RESULTS / "gdrnppso_ycbv-test.csv").read_text().splitlines()
+    cols = lines[2].split(",")
+    cols[5] = " ".join(f"{float(x) / 1000:.6f}" for x in cols[5].split())
+    lines[2] = ",".join(cols)
+    results = tmp_path / "gdrnppso_ycbv-test.csv"
+    results.write_text("\n".join(lines) + "\n")
+    where = f"{results} line 3: t is"
+    argv = ["pose-errors", "--dataset", str(ycbv_dir), "--results", str(results)]
+    assert main([*argv, "--out", str(tmp_path / "errors.csv")]) == 1
+    err = _one_line_error(capsys, where, "looks like metres", "multiply by 1000")
+    assert "object 6" in err and not (tmp_path / "errors.csv").exists()
+    assert main(["data", "check", str(ycbv_dir), "--no-meshes", "--results", str(results)]) == 1
+    assert where in capsys.readouterr().out
+    cfg = load_config(
+        experiment_toml(tmp_path / "exp.toml", store=tmp_path / "s", objects=(6,), results=results)
+    )
+    with pytest.raises(ValueError, match=rf"{results} line 3: t is .* looks like metres"):
+        run_experiment(cfg, executor="serial")

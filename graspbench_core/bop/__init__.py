@@ -10,7 +10,7 @@ map world points into the camera, i.e. the paper's ``T_c2w``; the camera pose in
 
 from .check import DatasetCheck, check_dataset
 from .dataset import BopDataset, Instance
-from .matching import InstanceMatch, match_estimates
+from .matching import InstanceMatch, distance_problems, match_estimates
 from .models_info import ModelInfo, read_models_info, write_models_info
 from .results import Estimate, parse_results_name, read_results, write_results
 from .scene_camera import CameraEntry, read_scene_camera, write_scene_camera
@@ -28,6 +28,7 @@ __all__ = [
     "InstanceMatch",
     "ModelInfo",
     "check_dataset",
+    "distance_problems",
     "match_estimates",
     "parse_results_name",
     "read_models_info",

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from ..meshes import load_object_mesh
-from .dataset import find_model_file
+from .dataset import BopDataset, Instance, find_model_file
+from .matching import distance_problems, match_estimates
 from .models_info import ModelInfo, read_models_info
 from .results import distance_unit_problem, parse_results_name, read_results
 from .scene_camera import read_scene_camera
@@ -138,12 +139,17 @@ def check_dataset(
         n_im, n_in = _scene(scene_dir, infos, problems)
         n_images, n_instances = n_images + n_im, n_instances + n_in
     n_estimates = 0
+    instances: list[Instance] | None = None
     for path in results:
         try:
             _, _, res_split = parse_results_name(path)
             if res_split != split:
                 problems.append(f"{Path(path).name}: results of split {res_split!r}, not {split!r}")
-            n_estimates += len(read_results(path))
+            estimates = read_results(path)
+            n_estimates += len(estimates)
+            if instances is None:  # each row against its GT instance: a row in other units
+                instances = BopDataset(root, split=split).instances()
+            problems += distance_problems(match_estimates(instances, estimates), source=path)
         except (ValueError, FileNotFoundError) as exc:
             problems.append(str(exc))
     log.info("checked %s/%s: %d problem(s)", root, split, len(problems))

@@ -172,7 +172,7 @@ class BopDataset:
         for e in entries:
             self.info(e.obj_id)  # fail early on unknown ids, naming models_info
         from_file = cam.T_w2c is not None
-        T_w2c = cam.T_w2c if from_file else self._derived_T_w2c(entries)
+        T_w2c = cam.T_w2c if cam.T_w2c is not None else self._derived_T_w2c(entries)
         return [
             Instance(scene_id, im_id, e.obj_id, i, e.T_c2o, cam.K, T_w2c, from_file)
             for i, e in enumerate(entries)

@@ -33,7 +33,13 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..atomic import atomic_write
-    from ..bop import BopDataset, match_estimates, parse_results_name, read_results
+    from ..bop import (
+        BopDataset,
+        distance_problems,
+        match_estimates,
+        parse_results_name,
+        read_results,
+    )
     from ..pose_errors import ERROR_COLUMNS, pose_error_table
 
     suffix = args.out.suffix.lower()
@@ -63,6 +69,10 @@ def run(args: argparse.Namespace) -> int:
         f"{len(estimates)} estimates in {args.results}"
     )
     matches = match_estimates(instances, estimates)
+    problems = distance_problems(matches, source=args.results)
+    if problems:
+        more = f" (and {len(problems) - 1} more rows)" if len(problems) > 1 else ""
+        raise ValueError(problems[0] + more)
     table = pose_error_table(dataset, matches)
     if suffix == ".csv":
         atomic_write(args.out, lambda fh: fh.write(table.to_csv(index=False).encode("utf-8")))
