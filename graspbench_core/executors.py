@@ -37,7 +37,9 @@ from .resources import worker_count
 from .tolerances import tol
 
 __all__ = [
+    "DEFAULT_NODE_LOSS_TIMEOUT_S",
     "EXECUTORS",
+    "ClusterLostError",
     "ExecutorName",
     "TaskOutcome",
     "process_session",
@@ -51,6 +53,17 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 ExecutorName = Literal["serial", "process", "ray"]
+DEFAULT_NODE_LOSS_TIMEOUT_S = 180.0
+"""How long a Ray run waits with no node left that can take its tasks before it stops (s)."""
+_RAY_POLL_S = 2.0
+"""How often a Ray run that waits for a result looks at the cluster's nodes (s)."""
+
+
+class ClusterLostError(OSError):
+    """No node of the Ray cluster can run the remaining tasks (every worker node is gone): an
+    environment failure, like a lost connection (the command line prints it as one line)."""
+
+
 RAY_TEMP_DIR_MAX_CHARS = 40
 """Longest temp folder handed to a local Ray: its unix sockets sit ~62 characters deeper and
 Linux allows 107 in all; a longer one is replaced by a fresh folder in the system temp folder."""
@@ -192,7 +205,7 @@ def _process(
     try:
         while queue or suspects:
             pool = holder.get()
-            inflight: dict[cf.Future, int] = {}
+            inflight: dict[cf.Future[tuple[R | None, str | None]], int] = {}
 
             def submit(i: int, pool=pool, inflight=inflight) -> None:
                 attempts[i] += 1
@@ -245,21 +258,44 @@ def _ray(
     address: str | None,
     temp_dir: Path | None,
     max_retries: int,
+    node_loss_timeout_s: float = DEFAULT_NODE_LOSS_TIMEOUT_S,
 ) -> Iterator[TaskOutcome[T, R]]:
     try:
         import ray
     except ImportError as exc:  # pragma: no cover - ray is a declared dependency
         raise RuntimeError("the ray executor needs the 'ray' package (pip install ray)") from exc
     with ray_session(workers=workers, address=address, temp_dir=temp_dir):
-        yield from _ray_map(ray, fn, items, max_retries)
+        yield from _ray_map(ray, fn, items, max_retries, node_loss_timeout_s)
 
 
-def _ray_map(ray, fn, items, max_retries):
+def _ray_map(ray, fn, items, max_retries, node_loss_timeout_s=DEFAULT_NODE_LOSS_TIMEOUT_S):
     remote = ray.remote(num_cpus=1, max_retries=max_retries)(_call)
     refs = {remote.remote(fn, item): i for i, item in enumerate(items)}
     waiting = list(refs)
+    lost_since: float | None = None
     while waiting:
-        done, waiting = ray.wait(waiting, num_returns=1)
+        done, waiting = ray.wait(waiting, num_returns=1, timeout=_RAY_POLL_S)
+        if not done:  # waiting: is there still a node that can run the tasks?
+            capable, lost = _ray_nodes(ray)
+            if capable:
+                lost_since = None
+                continue
+            now = time.monotonic()
+            if lost_since is None:
+                lost_since = now
+                log.warning("no Ray node with CPUs is alive (lost: %s)", ", ".join(lost) or "-")
+            if now - lost_since >= node_loss_timeout_s:
+                for ref in waiting:
+                    with contextlib.suppress(Exception):
+                        ray.cancel(ref)
+                raise ClusterLostError(
+                    f"the Ray cluster has had no node with CPUs for {node_loss_timeout_s:g} s "
+                    f"(lost: {', '.join(lost) or 'none listed'}); {len(waiting)} of {len(items)} "
+                    "tasks not run. Finished tasks are kept: run the same command again once "
+                    "nodes are back"
+                )
+            continue
+        lost_since = None
         for ref in done:
             i = refs[ref]
             try:
@@ -269,6 +305,17 @@ def _ray_map(ray, fn, items, max_retries):
             except ray.exceptions.RayError as exc:
                 result, error = None, f"ray error: {exc}"
             yield TaskOutcome(items[i], result, error)
+
+
+def _ray_nodes(ray: Any) -> tuple[int, list[str]]:
+    """``(alive nodes with CPUs, descriptions of dead nodes)`` of the connected cluster."""
+    capable, lost = 0, []
+    for node in ray.nodes():
+        if node.get("Alive"):
+            capable += (node.get("Resources") or {}).get("CPU", 0) > 0
+        else:
+            lost.append(f"{node.get('NodeManagerAddress', '?')} ({node.get('NodeID', '?')[:8]})")
+    return capable, lost
 
 
 @contextlib.contextmanager
@@ -340,6 +387,7 @@ def run_tasks(
     address: str | None = None,
     temp_dir: Path | None = None,
     max_retries: int = 1,
+    node_loss_timeout_s: float = DEFAULT_NODE_LOSS_TIMEOUT_S,
 ) -> Iterator[TaskOutcome[T, R]]:
     """Run ``fn`` over ``items`` and yield an :class:`TaskOutcome` per item as each finishes.
 
@@ -347,7 +395,10 @@ def run_tasks(
     and ``ray``. ``workers`` defaults to the number of CPUs; it is capped by the tasks and by
     what the machine holds (:func:`graspbench_core.resources.worker_count`), and no worker is
     started for no task. ``address`` joins a running Ray
-    cluster; ``temp_dir`` is where a local Ray instance keeps its files (default: Ray's own).
+    cluster; ``temp_dir`` is where a local Ray instance keeps its files (default: a scratch
+    folder, removed after). On Ray, when no alive node with CPUs is left for
+    ``node_loss_timeout_s`` while tasks wait, :class:`ClusterLostError` is raised (naming the
+    lost nodes); the outcomes yielded before stand.
     """
     items = list(items)
     if executor not in EXECUTORS:
@@ -358,4 +409,4 @@ def run_tasks(
         return _serial(fn, items)
     if executor == "process":
         return _process(fn, items, workers, max_retries)
-    return _ray(fn, items, workers, address, temp_dir, max_retries)
+    return _ray(fn, items, workers, address, temp_dir, max_retries, node_loss_timeout_s)

@@ -40,7 +40,13 @@ import pandas as pd
 
 from .bop import BopDataset
 from .config import ExperimentConfig, config_hash
-from .executors import ExecutorName, process_session, ray_session, run_tasks
+from .executors import (
+    DEFAULT_NODE_LOSS_TIMEOUT_S,
+    ExecutorName,
+    process_session,
+    ray_session,
+    run_tasks,
+)
 from .grasps import read_cached_candidates
 from .results_schema import empty_rows
 from .store import ResultsStore
@@ -164,6 +170,7 @@ def _sample_missing(
             )
             summary.tasks_failed.setdefault("library", []).append(task.task_id)
         else:
+            assert outcome.result is not None  # no error: the task returned its size
             sizes[task.task_id] = int(outcome.result)
     return sizes
 
@@ -181,12 +188,13 @@ class _StageRun:
     progress: Callable[[ProgressEvent], None] | None
     t_start: float
     chunk_trials: int
+    node_loss_timeout_s: float = DEFAULT_NODE_LOSS_TIMEOUT_S
 
     @property
     def run(self) -> dict[str, Any]:
         return dict(
             executor=self.executor, workers=self.workers, address=self.address,
-            temp_dir=self.temp_dir,
+            temp_dir=self.temp_dir, node_loss_timeout_s=self.node_loss_timeout_s,
         )  # fmt: skip
 
     def gather(
@@ -214,6 +222,7 @@ class _StageRun:
                 in_flight -= sum(o.n_trials for _, o in pending.pop(key, []))
                 yield key, None, outcome.error
             else:
+                assert outcome.result is not None  # no error: the part returned its output
                 pending.setdefault(key, []).append((rank, outcome.result))
                 in_flight += outcome.result.n_trials
             if remaining[key] == 0:
@@ -362,6 +371,7 @@ def run_experiment(
     ray_temp_dir: Path | None = None,
     chunk_trials: int = DEFAULT_CHUNK_TRIALS,
     share_gt: bool = True,
+    node_loss_timeout_s: float = DEFAULT_NODE_LOSS_TIMEOUT_S,
 ) -> RunSummary:
     """Plan and run every task of ``cfg`` that the store does not hold yet.
 
@@ -373,6 +383,9 @@ def run_experiment(
     ``share_gt`` runs the gt trials of an (instance, gripper, library) once for every estimator
     and condition that needs them (:func:`gt_share_key`); ``False`` runs them in each evaluation
     task, as before (the same rows, apart from wall times: for comparisons).
+    On a Ray cluster that has had no node with CPUs for ``node_loss_timeout_s`` while tasks
+    wait, :class:`~graspbench_core.executors.ClusterLostError` is raised: the tasks finished
+    before are stored, and the same call resumes once nodes are back.
     """
     if chunk_trials < 1:
         raise ValueError(f"chunk_trials: expected a positive number, got {chunk_trials}")
@@ -404,6 +417,7 @@ def run_experiment(
         progress=progress,
         t_start=t_start,
         chunk_trials=chunk_trials,
+        node_loss_timeout_s=node_loss_timeout_s,
     )
     lock = store.run_lock()  # one run per store: a second one refuses, naming the first
     with (

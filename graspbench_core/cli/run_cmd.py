@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..executors import EXECUTORS
+from ..executors import DEFAULT_NODE_LOSS_TIMEOUT_S, EXECUTORS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -37,6 +37,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_false",
         help="run the gt trials of an instance in every evaluation task instead of once per "
         "(instance, gripper, library) for all estimators and conditions (same rows, slower)",
+    )
+    p.add_argument(
+        "--node-loss-timeout",
+        type=float,
+        default=DEFAULT_NODE_LOSS_TIMEOUT_S,
+        metavar="SECONDS",
+        help="on a Ray cluster, stop after this long without a node that can run tasks "
+        f"(default {DEFAULT_NODE_LOSS_TIMEOUT_S:g}); finished tasks are kept and the same "
+        "command resumes",
     )
     p.add_argument(
         "--ray-temp-dir",
@@ -82,6 +91,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers: expected a positive number, got {args.workers}")
+    if not args.node_loss_timeout > 0:
+        raise ValueError(
+            "--node-loss-timeout: expected a positive number of seconds, got "
+            f"{args.node_loss_timeout}"
+        )
     cfg = load_config(args.config)  # every config problem surfaces here, before any work
     print(
         f"experiment {cfg.path}: {len(cfg.objects)} objects x {len(cfg.grippers)} grippers, "
@@ -99,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
             progress=bar,
             share_gt=args.share_gt,
             ray_temp_dir=args.ray_temp_dir,
+            node_loss_timeout_s=args.node_loss_timeout,
         )
     finally:
         bar.close()
