@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Generic, Literal, TypeVar
 
+from .ray_reaper import reaped_ray_environment
 from .resources import worker_count
 from .tolerances import tol
 
@@ -343,6 +344,9 @@ def ray_session(
             kwargs["num_cpus"] = worker_count(workers, n_tasks=_UNKNOWN_TASKS)
         if temp_dir is None:
             scratch = Path(tempfile.mkdtemp(prefix="graspbench-ray-"))
+            if len(str(scratch)) > RAY_TEMP_DIR_MAX_CHARS:  # a long $TMPDIR: sockets too long
+                scratch.rmdir()
+                scratch = Path(tempfile.mkdtemp(prefix="graspbench-ray-", dir="/tmp"))
             kwargs["_temp_dir"] = str(scratch)
         else:
             resolved = temp_dir.resolve()
@@ -360,13 +364,16 @@ def ray_session(
     # Workers must import graspbench the same way this process does.
     kwargs["runtime_env"] = {"env_vars": {"PYTHONPATH": os.pathsep.join(_import_roots())}}
     log.info("starting Ray (%s)", address or "local")
-    ray.init(**kwargs)
-    try:
-        yield
-    finally:
-        ray.shutdown()
-        if scratch is not None:
-            shutil.rmtree(scratch, ignore_errors=True)
+    # a local instance is this run's: its processes end with the run, even a SIGKILLed one
+    reaped = contextlib.nullcontext() if address else reaped_ray_environment(scratch)
+    with reaped:
+        ray.init(**kwargs)
+        try:
+            yield
+        finally:
+            ray.shutdown()
+            if scratch is not None:
+                shutil.rmtree(scratch, ignore_errors=True)
 
 
 def _import_roots() -> list[str]:
