@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 
-.PHONY: setup demo test check lint format browser-deps bench docs clean
+.PHONY: setup demo test check lint typecheck format browser-deps bench docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -26,19 +26,23 @@ lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+# pyright over graspbench_core/ and app/ (settings: [tool.pyright] in pyproject.toml).
+typecheck: setup
+	$(BIN)/pyright
+
 format: setup
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
 # The whole suite on both cores (the real-browser tests in one worker group), slowest listed,
 # its wall time printed at the end.
-test: setup browser-deps lint
+test: setup browser-deps lint typecheck
 	@start=$$(date +%s); \
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --durations=20; rc=$$?; \
 	echo "whole suite: $$(( $$(date +%s) - start )) s"; exit $$rc
 
 # The fast tier, for the working loop: everything but real browsers and slow tests.
-check: setup lint
+check: setup lint typecheck
 	$(BIN)/python -m pytest -q -n 2 -m "not browser and not slow" --durations=10
 
 # The experiment file's reference page, generated from graspbench_core/config_reference.py.

@@ -24,7 +24,7 @@ _FILE_MODE = 0o666 & ~_process_umask()
 
 def atomic_write(
     path: str | Path,
-    write: Callable[[BinaryIO], None],
+    write: Callable[[BinaryIO], object],
     *,
     fsync: bool = True,
     tmp_path: Path | None = None,

@@ -60,6 +60,7 @@ import tarfile
 import tempfile
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 import zipfile
 import zlib
@@ -232,7 +233,7 @@ def _normalise_sha256(sha256: str | None) -> str | None:
 
 def _archive_filename(url: str) -> str:
     """A file name for ``url``: its last path component plus a short hash of the whole URL."""
-    tail = PurePosixPath(urllib.request.urlparse(url).path).name or "download"
+    tail = PurePosixPath(urllib.parse.urlparse(url).path).name or "download"
     tail = re.sub(r"[^A-Za-z0-9._-]", "_", tail)[:80]
     digest = hashlib.sha256(url.encode("utf-8")).hexdigest()[:10]
     return f"{digest}-{tail}"

@@ -159,7 +159,9 @@ def _empty_figure(title: str, why: str) -> go.Figure:
 # -- figures ---------------------------------------------------------------------------------
 
 
-def _stacked_outcomes(fig: go.Figure, table: pd.DataFrame, x: list, **subplot: int) -> None:
+def _stacked_outcomes(
+    fig: go.Figure, table: pd.DataFrame, x: list, *, row: int | None = None, col: int | None = None
+) -> None:
     for o in OUTCOMES:
         fig.add_trace(
             go.Bar(
@@ -168,11 +170,12 @@ def _stacked_outcomes(fig: go.Figure, table: pd.DataFrame, x: list, **subplot: i
                 name=o,
                 marker_color=OUTCOME_COLORS[o],
                 legendgroup=o,
-                showlegend=not subplot or subplot.get("row", 1) == 1,
+                showlegend=row is None or row == 1,
                 customdata=table[f"n_{o}"],
                 hovertemplate=f"{o}: %{{y:.1%}} (%{{customdata}} trials)<extra></extra>",
             ),
-            **subplot,
+            row=row,
+            col=col,
         )
 
 

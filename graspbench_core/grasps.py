@@ -272,7 +272,9 @@ def save_grasps(grasps: GraspSet, path: str | Path) -> Path:
     )
     arrays[_CHECKSUM_KEY] = np.array(content_checksum(arrays))
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
+    # the keys are array names: none is numpy's allow_pickle keyword, which the stub types
+    # alongside **kwds (passing it would store an array "allow_pickle" on NumPy < 2.1)
+    np.savez(buf, **arrays)  # pyright: ignore[reportArgumentType]
     atomic_write_bytes(path, buf.getvalue())
     return path
 

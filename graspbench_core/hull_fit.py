@@ -19,7 +19,7 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from .surface_distance import signed_point_to_surface_m
+from .surface_distance import sample_surface, signed_point_to_surface_m
 
 __all__ = ["cap_hull", "distance_outside_hulls", "hull_surface_distances", "read_hulls"]
 
@@ -89,7 +89,7 @@ def hull_surface_distances(
     for k, (h, c) in enumerate(zip(hulls, counts, strict=True)):
         if c == 0:
             continue
-        p, _ = trimesh.sample.sample_surface(h, int(c), seed=int(rng.integers(2**31)))
+        p, _ = sample_surface(h, int(c), seed=int(rng.integers(2**31)))
         keep = np.ones(len(p), dtype=bool)
         for j, other in enumerate(hulls):
             if j != k:

@@ -184,6 +184,13 @@ def load_object_mesh(
     if not isinstance(raw, trimesh.Trimesh) or len(raw.faces) == 0:
         raise ValueError(f"{path}: mesh has no triangle faces")
     _require_finite(np.asarray(raw.vertices), str(path))
+    faces = np.asarray(raw.faces)
+    bad = np.flatnonzero((faces < 0).any(axis=1) | (faces >= len(raw.vertices)).any(axis=1))
+    if len(bad):
+        raise ValueError(
+            f"{path}: face {int(bad[0])} refers to vertex {faces[bad[0]].tolist()}, but the file "
+            f"has {len(raw.vertices)} vertices ({len(bad)} such faces)"
+        )
     loaded = trimesh.Trimesh(vertices=raw.vertices, faces=raw.faces, process=True)
     mesh = trimesh.Trimesh(vertices=loaded.vertices, faces=loaded.faces, process=True)
     if expected_diameter_mm is not None and expected_diameter_mm > 0:

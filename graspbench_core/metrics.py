@@ -81,8 +81,8 @@ def _order_grippers(names: Sequence[str]) -> list[str]:
 
 
 def _order_mesh_sources(names: Sequence[str]) -> list[str]:
-    names = set(names)
-    return (["gt"] if "gt" in names else []) + sorted(names - {"gt"})
+    unique = set(names)
+    return (["gt"] if "gt" in unique else []) + sorted(unique - {"gt"})
 
 
 def _plain(df: pd.DataFrame) -> pd.DataFrame:

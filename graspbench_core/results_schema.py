@@ -160,6 +160,7 @@ def to_table(rows: pd.DataFrame | pa.Table | Mapping[str, object]) -> pa.Table:
     Raises ``ValueError`` naming the missing / unknown column, or the column, the bad values and
     what was expected, when a row breaks a convention of this module's docstring.
     """
+    table: pa.Table  # pyarrow has no type information: isinstance cannot narrow to it
     if isinstance(rows, pa.Table):
         table = rows
     elif isinstance(rows, pd.DataFrame):

@@ -17,8 +17,9 @@ instance, gripper, estimator and condition, with ``s_est`` NaN for an empty ``G_
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -48,7 +49,7 @@ DEFAULT_BOOTSTRAP = 2000
 
 def bootstrap_mean_ci(
     values: Sequence[float] | np.ndarray,
-    clusters: Sequence[object] | np.ndarray | None = None,
+    clusters: Sequence[object] | np.ndarray | pd.Series | None = None,
     *,
     level: float = 0.95,
     n_boot: int = DEFAULT_BOOTSTRAP,
@@ -229,7 +230,7 @@ def paired_comparison(
         if name not in have:
             raise ValueError(f"estimator {name!r} is not in the results; they have: {have}")
     if condition is None:
-        both = set(s_est.loc[s_est["estimator"] == a, "condition"]) & set(
+        both: set[str] = set(s_est.loc[s_est["estimator"] == a, "condition"]) & set(
             s_est.loc[s_est["estimator"] == b, "condition"]
         )
         if not both:
@@ -258,7 +259,10 @@ def paired_comparison(
 
 
 def instance_count_table(
-    s_est: pd.DataFrame, planned: Sequence[dict] = (), *, grippers: Sequence[str] = ()
+    s_est: pd.DataFrame,
+    planned: Sequence[Mapping[str, Any]] = (),
+    *,
+    grippers: Sequence[str] = (),
 ) -> pd.DataFrame:
     """What ``S_est`` is computed over, per (estimator, condition, gripper).
 

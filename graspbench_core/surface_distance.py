@@ -11,6 +11,7 @@ Units are the meshes' (the library's meshes are in metres): ``_m`` results are i
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import trimesh
@@ -23,10 +24,22 @@ __all__ = [
     "chamfer_estimate_mm",
     "nearest_sample_distance_m",
     "point_to_surface_m",
+    "sample_surface",
     "signed_point_to_surface_m",
     "surface_samples",
     "surface_to_surface_mm",
 ]
+
+
+def sample_surface(
+    mesh: trimesh.Trimesh, count: int, *, seed: int | np.random.Generator | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """``count`` area-uniform samples (count, 3) of ``mesh``'s surface and the (count,) index
+    of each one's face: ``trimesh.sample.sample_surface`` with its return type (unannotated
+    there, inferred as the union of its 2- to 4-tuples; without colours or barycentric
+    coordinates it returns these two)."""
+    out = trimesh.sample.sample_surface(mesh, count, seed=seed)
+    return cast("tuple[NDArray[np.float64], NDArray[np.int64]]", out)
 
 
 def point_to_surface_m(points_m: np.ndarray, mesh: trimesh.Trimesh) -> np.ndarray:
@@ -40,8 +53,8 @@ def chamfer_distance_mm(
 ) -> float:
     """Symmetric Chamfer distance (mm) between two surfaces (metres): the mean of the two mean
     point-to-surface distances of ``n_points`` area-uniform samples (seeded) of each."""
-    pa, _ = trimesh.sample.sample_surface(mesh_a, n_points, seed=seed)
-    pb, _ = trimesh.sample.sample_surface(mesh_b, n_points, seed=seed + 1)
+    pa, _ = sample_surface(mesh_a, n_points, seed=seed)
+    pb, _ = sample_surface(mesh_b, n_points, seed=seed + 1)
     da = point_to_surface_m(pa, mesh_b)
     db = point_to_surface_m(pb, mesh_a)
     return float((da.mean() + db.mean()) / 2.0 * 1000.0)
@@ -63,7 +76,7 @@ class SurfaceSamples:
 
 def surface_samples(mesh: trimesh.Trimesh, *, n: int = 5000, seed: int = 0) -> SurfaceSamples:
     """``n`` seeded area-uniform samples of ``mesh``'s surface, with normals and a k-d tree."""
-    pts, fid = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    pts, fid = sample_surface(mesh, n, seed=seed)
     return SurfaceSamples(pts, mesh.face_normals[fid], float(np.sqrt(mesh.area / n)), cKDTree(pts))
 
 
@@ -94,8 +107,8 @@ def chamfer_estimate_mm(
     heavy-tailed (filled cavities), about the sampling noise of 300 points; ~5 ms."""
     sa = samples_a if samples_a is not None else surface_samples(mesh_a, seed=seed + 2)
     sb = samples_b if samples_b is not None else surface_samples(mesh_b, seed=seed + 3)
-    pa, _ = trimesh.sample.sample_surface(mesh_a, n_points, seed=seed)
-    pb, _ = trimesh.sample.sample_surface(mesh_b, n_points, seed=seed + 1)
+    pa, _ = sample_surface(mesh_a, n_points, seed=seed)
+    pb, _ = sample_surface(mesh_b, n_points, seed=seed + 1)
     da, db = _distance_estimate(pa, sb), _distance_estimate(pb, sa)
     return float((da.mean() + db.mean()) / 2.0 * 1000.0)
 

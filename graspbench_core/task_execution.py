@@ -10,11 +10,12 @@ and writes what comes back.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -23,6 +24,9 @@ from .grasps import reuse_problem
 from .protocol import EvalStep, RowContext, settings_hash
 from .results_schema import empty_rows
 from .tasks import EvalTask, LibraryTask
+
+if TYPE_CHECKING:
+    import trimesh
 
 __all__ = [
     "TaskOutput",
@@ -78,7 +82,7 @@ def _load_grasps(path: str, mtime_ns: int, size: int):
     return GraspSet.load(path)
 
 
-def task_grasps(task: LibraryTask | EvalTask, mesh=None):
+def task_grasps(task: LibraryTask | EvalTask, mesh: trimesh.Trimesh | None = None):
     from .grasps import GraspSet
     from .meshes import mesh_content_hash
     from .sampling import NoCandidatesError, sample_antipodal_grasps
@@ -98,6 +102,7 @@ def task_grasps(task: LibraryTask | EvalTask, mesh=None):
     if not isinstance(task, LibraryTask):
         raise FileNotFoundError(f"{path}: candidate set of the library task not found")
     spec = _gripper(task.gripper, task.grippers_dir)
+    assert mesh is not None, "sampling a library task's candidates needs its mesh"
     try:
         grasps = sample_antipodal_grasps(
             mesh,
@@ -129,7 +134,7 @@ def task_grasps(task: LibraryTask | EvalTask, mesh=None):
 
 def _row_context(task: LibraryTask | EvalTask, spec, settings) -> RowContext:
     """The columns every row of ``task`` shares."""
-    common = dict(
+    ctx = RowContext(
         task_id=task.task_id,
         obj_id=task.obj_id,
         gripper=task.gripper,
@@ -143,9 +148,9 @@ def _row_context(task: LibraryTask | EvalTask, spec, settings) -> RowContext:
         object_mass_kg=settings.object_mass_kg,
     )
     if isinstance(task, LibraryTask):
-        return RowContext(**common)
-    return RowContext(
-        **common,
+        return ctx
+    return dataclasses.replace(
+        ctx,
         condition=task.condition,
         estimator=task.estimator,
         est_mesh=task.est_mesh,

@@ -71,7 +71,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -146,13 +146,19 @@ class _TrialEnd(Exception):  # noqa: N818 - control flow, not an error
 
     def __init__(self, outcome: TrialOutcomeName, reason: str) -> None:
         super().__init__(reason)
-        self.outcome = outcome
+        self.outcome: TrialOutcomeName = outcome
         self.reason = reason
 
 
 # ---------------------------------------------------------------------------------------------
 # The trial
 # ---------------------------------------------------------------------------------------------
+
+
+def _xyz(v: Sequence[float]) -> tuple[float, float, float]:
+    """A PyBullet 3-vector as a tuple of plain floats."""
+    x, y, z = v
+    return (float(x), float(y), float(z))
 
 
 def _translate_along(T: NDArray[np.float64], axis_col: int, d: float) -> NDArray[np.float64]:
@@ -193,8 +199,8 @@ class _Run:
         self.penetration_point_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.penetration: tuple[str, tuple[float, float, float], float] | None = None
         self._link_names: dict[int, str] = {}
-        p_g2com, q_g2com = pose_to_pybullet(self.g.T_g2com)
-        self._g2com: PosQuat = (tuple(p_g2com), tuple(q_g2com))
+        (px, py, pz), (qx, qy, qz, qw) = pose_to_pybullet(self.g.T_g2com)
+        self._g2com: PosQuat = ((px, py, pz), (qx, qy, qz, qw))
         self._com2o: PosQuat = (tuple((-world.com_o).tolist()), (0.0, 0.0, 0.0, 1.0))
         every_s = settings.lost_check_every_steps * settings.time_step_s
         self._rest_n = max(2, round(settings.hold_rest_s / every_s))
@@ -249,7 +255,7 @@ class _Run:
         if not pts:
             return 0.0, -1
         deepest = min(pts, key=lambda p: p[8])
-        self.penetration_point_w = tuple(float(x) for x in deepest[5])
+        self.penetration_point_w = _xyz(deepest[5])
         return max(-deepest[8], 0.0), deepest[3]
 
     def near_points(self) -> list[tuple[Any, ...]]:
@@ -274,7 +280,7 @@ class _Run:
         pts = pb.getContactPoints(self.g.body, self.w.object, physicsClientId=self.c)
         by_link: dict[int, tuple[float, float, float]] = {}
         for p in pts:
-            by_link.setdefault(p[3], tuple(float(x) for x in p[5]))
+            by_link.setdefault(p[3], _xyz(p[5]))
         return tuple((self.link_name(link), xyz) for link, xyz in sorted(by_link.items()))
 
     def _pose_g2o(self) -> PosQuat:

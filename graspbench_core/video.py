@@ -224,12 +224,14 @@ def write_video(images: Sequence[Any], path: str | Path, *, fps: int = FPS) -> P
 
 def _write_mp4(images: Sequence[Any], path: Path, fps: int) -> None:
     import av
+    from av.codec.codec import UnknownCodecError
+    from av.error import FFmpegError
 
     container = av.open(str(path), mode="w")
     try:
         try:
             stream = container.add_stream("libx264", rate=fps)
-        except (av.error.FFmpegError, ValueError, av.codec.codec.UnknownCodecError):
+        except (FFmpegError, ValueError, UnknownCodecError):
             stream = container.add_stream("mpeg4", rate=fps)
         w, h = images[0].size
         stream.width, stream.height = w - w % 2, h - h % 2

@@ -10,6 +10,7 @@ pool.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -52,7 +53,8 @@ def row_context(data: InspectorData, r: Resolved, *, library: bool) -> RowContex
     info = data.dataset.info(inst.obj_id) if data.dataset is not None else None
     settings = data.trial_settings(inst.obj_id)
     _, seed = data.sampling()
-    common = dict(
+    ctx = RowContext(
+        task_id=library_task_id(mesh_source=r.plan_mesh, gripper=s.gripper, obj_id=inst.obj_id),
         obj_id=inst.obj_id,
         gripper=s.gripper,
         gripper_model_source=spec.model_source,
@@ -65,13 +67,12 @@ def row_context(data: InspectorData, r: Resolved, *, library: bool) -> RowContex
         object_mass_kg=float(settings.object_mass_kg),
     )
     if library:
-        tid = library_task_id(mesh_source=r.plan_mesh, gripper=s.gripper, obj_id=inst.obj_id)
-        return RowContext(task_id=tid, **common)
+        return ctx
     condition = condition_of(r.plan_mesh, r.est_mesh)
     errs = r.errors
-    return RowContext(
+    return dataclasses.replace(
+        ctx,
         task_id=instance_task_id(condition, s.estimator, s.gripper, inst),
-        **common,
         condition=condition,
         estimator=s.estimator,
         est_mesh=r.est_mesh,

@@ -268,8 +268,8 @@ def filter_grasps(n: int, outcomes: GraspOutcomes, grasp_filter: str) -> NDArray
     ids = np.arange(n)
     if grasp_filter == "all":
         return ids
-    est = np.array([outcomes.est.get(i, "") for i in ids], dtype=object)
-    gt = np.array([outcomes.gt.get(i, "") for i in ids], dtype=object)
+    est = np.array([outcomes.est.get(i, "") for i in range(n)], dtype=object)
+    gt = np.array([outcomes.gt.get(i, "") for i in range(n)], dtype=object)
     if grasp_filter == "untested":
         return ids[est == ""]
     if grasp_filter == "gt success -> est fail":

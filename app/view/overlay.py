@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import plotly.graph_objects as go
 import trimesh
+from trimesh.visual import ColorVisuals
 
 from app.view.scene import distance_rgb
 
@@ -48,7 +49,7 @@ def distance_coloured(recon: trimesh.Trimesh, d_mm: np.ndarray, scale_mm: float)
     """A copy of ``recon`` with vertex colours from blue (on the GT surface) to red (``scale_mm``
     or farther); ``d_mm`` (V,) its vertices' distances to the GT surface."""
     out = trimesh.Trimesh(recon.vertices.copy(), recon.faces.copy(), process=False)
-    assert isinstance(out.visual, trimesh.visual.ColorVisuals)  # a new mesh's visual
+    assert isinstance(out.visual, ColorVisuals)  # a new mesh's visual
     out.visual.vertex_colors = distance_rgb(np.asarray(d_mm), scale_mm)
     return out
 

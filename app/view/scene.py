@@ -149,6 +149,7 @@ def grasp_glyph(*, depth_m: float = 0.02, bar_m: float = 0.0007) -> tuple[NDArra
         ),
     ]
     m = trimesh.util.concatenate(parts)
+    assert isinstance(m, trimesh.Trimesh)  # meshes concatenate to a mesh
     return np.asarray(m.vertices, dtype=np.float32), np.asarray(m.faces, dtype=np.uint32)
 
 
@@ -623,14 +624,15 @@ class SceneView:
             text = f"● {parts[k]}" if k < len(parts) else "●"
             key = f"contact_label:{k}"
             node = self._nodes.get(key)
+            position = (float(xyz[0]), float(xyz[1]), float(xyz[2]))
             if node is not None and node.text == text:
-                node.position = tuple(float(v) for v in xyz)
+                node.position = position
                 continue
             self._remove(key)
             self._nodes[key] = self.scene.add_label(
                 f"/contact_labels/{k}",
                 text,
-                position=tuple(float(v) for v in xyz),
+                position=position,
                 anchor="center-left",
                 font_screen_scale=0.8,
             )

@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -263,9 +263,9 @@ class ClientSession(TrialController):
         """Apply selection changes and refresh the scene and panels; returns the resolution.
         The page stays on what was chosen (a first view found later does not move it)."""
         self._touched = True
-        return self._apply(**changes)
+        return self._apply(changes)
 
-    def _apply(self, *, reframe: bool = False, **changes: object) -> Resolved:
+    def _apply(self, changes: Mapping[str, object], *, reframe: bool = False) -> Resolved:
         with self._lock:
             self.selection = self.selection.with_(**changes)
             self.refresh(first=reframe)
@@ -280,14 +280,16 @@ class ClientSession(TrialController):
         if found is not None and not self._touched:
             s = found.selection
             self._apply(
+                {
+                    "image": s.image,
+                    "inst": s.inst,
+                    "gripper": s.gripper,
+                    "estimator": s.estimator,
+                    "condition": s.condition,
+                    "grasp_filter": s.grasp_filter,
+                    "grasp": 0,
+                },
                 reframe=True,  # the camera moves with the page (the user has not chosen)
-                image=s.image,
-                inst=s.inst,
-                gripper=s.gripper,
-                estimator=s.estimator,
-                condition=s.condition,
-                grasp_filter=s.grasp_filter,
-                grasp=0,
             )
         self._show_first_view_note()
 
@@ -345,10 +347,9 @@ class ClientSession(TrialController):
         if self._gripper_display is not None and self._gripper_display.spec.name == name:
             return self._gripper_display
         spec = self.data.gripper(name)
-        self._gripper_display = self.data.cached(
-            ("gripper_display", name), lambda: GripperDisplay(spec)
-        )
-        return self._gripper_display
+        display = self.data.cached(("gripper_display", name), lambda: GripperDisplay(spec))
+        self._gripper_display = display
+        return display
 
     def outcomes_for(self, r: Resolved) -> GraspOutcomes:
         """Known outcomes of ``r``'s candidate set (:meth:`SelectionModel.outcomes_for`)."""

@@ -14,8 +14,9 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +26,9 @@ from app.view.replay import phase_starts
 from app.workers.jobs import TrialJob, TrialRequest
 from graspbench_core.trial_recording import TrialFrame
 from graspbench_core.trial_story import story_markdown, story_reason, trial_story
+
+if TYPE_CHECKING:
+    from graspbench_core.grippers.display import GripperDisplay
 
 __all__ = ["QUEUED_AFTER_S", "TrialController", "TrialRecord"]
 
@@ -55,9 +59,16 @@ class TrialController:
     trial_panel: Any
     whatif: Any
     resolved: Resolved
+    trial_history: list[tuple[Resolved, str]]
+    last_sweep: Any
     _lock: Any
     _closed: bool
     _touched: bool
+    _gripper_display: GripperDisplay | None
+    _gripper: Callable[[str], GripperDisplay]
+    _update_candidates: Callable[[Resolved], None]
+    _update_panels: Callable[[Resolved], None]
+    _update_plots: Callable[[], None]
 
     def tolerance_sweep(self, along: str, *, wait: bool = False) -> threading.Thread | None:
         """Run the selected grasp along ``along`` (the estimate's error scaled 0-2x, or an axis)

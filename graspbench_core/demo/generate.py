@@ -46,7 +46,9 @@ the whole gt->gt part of the experiment a minute or two on 2 cores."""
 
 def _write_mesh(path: Path, mesh_m: trimesh.Trimesh) -> None:
     m = trimesh.Trimesh(mesh_m.vertices * 1000.0, mesh_m.faces, process=False)
-    atomic_write_bytes(path, m.export(file_type="ply", encoding="binary"), fsync=False)
+    data = m.export(file_type="ply", encoding="binary")
+    assert isinstance(data, bytes)  # a binary PLY (export is typed for every format)
+    atomic_write_bytes(path, data, fsync=False)
 
 
 def _model_info(obj_id: int, mesh_m: trimesh.Trimesh, proxy: ProxyObject) -> ModelInfo:

@@ -26,11 +26,12 @@ import shapely
 import shapely.affinity
 import shapely.geometry
 import trimesh
+from numpy.typing import ArrayLike
 from scipy.optimize import brentq, minimize_scalar
 from scipy.spatial import ConvexHull
 from scipy.spatial.distance import pdist
 
-from ..surface_distance import point_to_surface_m
+from ..surface_distance import point_to_surface_m, sample_surface
 from ..transforms import rotation_about_axis
 
 __all__ = [
@@ -138,8 +139,8 @@ def proxy_diameter_m(vertices: np.ndarray) -> float:
 def _loft(
     rings: Sequence[np.ndarray],
     *,
-    start_pole: np.ndarray | None = None,
-    end_pole: np.ndarray | None = None,
+    start_pole: ArrayLike | None = None,
+    end_pole: ArrayLike | None = None,
 ) -> trimesh.Trimesh:
     """Closed tube through ``rings`` (each (n, 3), same n, same winding), capped at both ends.
 
@@ -550,6 +551,7 @@ def _scissors(size, tip_x: float) -> _Design:
     shank_r = shapely.geometry.LineString([(0.0, -5.0), (18.0, -48.0)]).buffer(6.0)
     handles = shapely.union_all([ring_l, ring_r, shank_l, shank_r])
     blades = shapely.union_all([blade_a, blade_b])
+    assert isinstance(blades, shapely.geometry.Polygon)  # they overlap at the pivot: one piece
     parts = [_extrude(blades, 4.0), _extrude(shapely.geometry.Point(0.0, 0.0).buffer(9.0), 8.0)]
     parts += [_extrude(g, size[2]) for g in getattr(handles, "geoms", [handles])]
     return _union(parts), [], []
@@ -580,7 +582,7 @@ def _clamp_design(
     jaw = shapely.geometry.box(-12.0, jaw_y - 10.0, 12.0, half_y)
     bar = shapely.geometry.box(-(half_x - w), 12.0 - 0.8 * w, half_x - w, 12.0 + 0.8 * w)
     outline = shapely.union_all([*arms, jaw, bar])
-    assert outline.geom_type == "Polygon", outline.geom_type  # one piece
+    assert isinstance(outline, shapely.geometry.Polygon), outline.geom_type  # one piece
     pivot = shapely.geometry.Point(0.0, 12.0).buffer(pivot_r, quad_segs=16)
     return _union([_extrude(outline, arm_thick), _extrude(pivot, thick)])
 
@@ -752,6 +754,13 @@ def _make(recipe: _Recipe, fig: RealFigures, p: float) -> tuple[trimesh.Trimesh,
     return _finalize(design[0], fig.size_mm, iso_xy=recipe.iso_xy), design
 
 
+def _unit_xyz(axis: ArrayLike) -> tuple[float, float, float]:
+    """``axis`` (3,) scaled to unit length."""
+    a = np.asarray(axis)
+    x, y, z = (float(v) for v in a / np.linalg.norm(a))
+    return (x, y, z)
+
+
 @functools.lru_cache(maxsize=32)
 def build_proxy(obj_id: int) -> ProxyObject:
     """The proxy of YCB-V object ``obj_id`` (1-21); deterministic, cached per process."""
@@ -787,7 +796,7 @@ def build_proxy(obj_id: int) -> ProxyObject:
     for i, S in enumerate(disc):
         syms[i, :3, :3] = S
         syms[i, 3, 3] = 1.0
-    axes = tuple(tuple(float(x) for x in np.asarray(a) / np.linalg.norm(a)) for a in cont)
+    axes = tuple(_unit_xyz(a) for a in cont)
     return ProxyObject(
         obj_id=obj_id,
         name=fig.name,
@@ -813,6 +822,6 @@ def symmetry_deviation_m(
     Samples ``n_points`` surface points (seeded), rotates them and returns the largest distance to
     the original surface (0 for a true symmetry, up to tessellation).
     """
-    pts, _ = trimesh.sample.sample_surface(mesh, n_points, seed=seed)
+    pts, _ = sample_surface(mesh, n_points, seed=seed)
     moved = pts @ np.asarray(R, dtype=np.float64).T
     return float(np.max(point_to_surface_m(moved, mesh)))

@@ -20,13 +20,16 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import cast
 
-import fast_simplification
 import mcubes
 import numpy as np
 import trimesh
+from numpy.typing import NDArray
 from scipy import ndimage
 
+from ..meshes import simplify_arrays
+from ..surface_distance import sample_surface
 from .layout import METHODS
 
 __all__ = [
@@ -276,7 +279,7 @@ def wall_thickness_mm(mesh_mm: trimesh.Trimesh, *, percentile: float = _WALL_PER
     """Thickness (mm) of the thin walls of a closed mesh (mm): the ``percentile`` of the local
     thickness, measured by a ray from surface samples (seeded) inward along the normal to the
     opposite surface. A 3 mm bowl wall gives 3; a solid box gives its smallest size."""
-    pts, fid = trimesh.sample.sample_surface(mesh_mm, _WALL_SAMPLES, seed=0)
+    pts, fid = sample_surface(mesh_mm, _WALL_SAMPLES, seed=0)
     nrm = mesh_mm.face_normals[fid]
     loc, idx, _ = mesh_mm.ray.intersects_location(pts - 1e-3 * nrm, -nrm, multiple_hits=False)
     depth = np.full(len(pts), np.inf)
@@ -378,7 +381,7 @@ def _opening(sdf: np.ndarray, r_mm: float, pitch: float) -> np.ndarray:
 def _simplify(mesh: trimesh.Trimesh, max_faces: int) -> trimesh.Trimesh:
     if len(mesh.faces) <= 2 * max_faces:
         return mesh
-    v, f = fast_simplification.simplify(
+    v, f = simplify_arrays(
         mesh.vertices.astype(np.float32),
         mesh.faces.astype(np.int64),
         target_reduction=1.0 - max_faces / len(mesh.faces),
@@ -390,7 +393,7 @@ def _simplify(mesh: trimesh.Trimesh, max_faces: int) -> trimesh.Trimesh:
 def _floaters(
     mesh_mm: trimesh.Trimesh, rng: np.random.Generator, n: int, pitch: float
 ) -> list[tuple[np.ndarray, float]]:
-    pts, fid = trimesh.sample.sample_surface(mesh_mm, n, seed=int(rng.integers(2**31)))
+    pts, fid = sample_surface(mesh_mm, n, seed=int(rng.integers(2**31)))
     nrm = mesh_mm.face_normals[fid]
     off = rng.uniform(5.0, 14.0, size=n)
     rad = rng.uniform(1.3 * pitch, 2.2 * pitch, size=n)
@@ -441,7 +444,8 @@ def _mesh_reconstruction(
 ) -> trimesh.Trimesh:
     v, f = mesh_mm.vertices, mesh_mm.faces
     while len(f) * 4 <= 2 * _MAX_FACES:  # enough vertices for the noise to show
-        v, f = trimesh.remesh.subdivide(v, f)
+        # subdivide is unannotated; without return_index it returns these two
+        v, f = cast("tuple[NDArray[np.float64], NDArray[np.int64]]", trimesh.remesh.subdivide(v, f))
     m = trimesh.Trimesh(v, f, process=True)
     disp = _noise(m.vertices, rng, rms_mm=prof.noise_mm, wavelength_mm=prof.noise_wavelength_mm)
     m.vertices = m.vertices + m.vertex_normals * disp[:, None]

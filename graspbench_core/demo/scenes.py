@@ -277,6 +277,7 @@ def _drop(
     spots: list[np.ndarray] = []
     area = 0.6 * float(np.sqrt(np.sum(np.square(radii))))  # grows below when crowded
     for r in radii:
+        xy = np.zeros(2)  # for the type checker: the first try below replaces it
         for attempt in range(400):
             xy = rng.uniform(-area, area, size=2)
             if all(
@@ -346,6 +347,8 @@ def _settle_scene(
     rng: np.random.Generator,
     scene_id: int,
 ) -> tuple[list[int], list[np.ndarray], float]:
+    bodies: list[int] = []  # for the type checker: the first drop below replaces them
+    plane = -1
     for attempt in range(1, _MAX_DROPS + 1):
         bodies, plane, at_rest = _drop(client, proxies, ids, rng)
         if at_rest:

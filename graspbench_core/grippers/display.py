@@ -34,6 +34,7 @@ log = logging.getLogger(__name__)
 @lru_cache(maxsize=256)
 def _load_visual_mesh(path: str, scale: tuple[float, float, float]) -> trimesh.Trimesh:
     loaded = trimesh.load(path, force="mesh", process=False)
+    assert isinstance(loaded, trimesh.Trimesh)  # force="mesh"
     mesh = trimesh.Trimesh(vertices=loaded.vertices, faces=loaded.faces, process=True)
     mesh.apply_scale(np.asarray(scale))
     return mesh
@@ -55,7 +56,7 @@ def _primitive(geom_type: int, dims: tuple[float, ...]) -> trimesh.Trimesh | Non
 def _decimate(mesh: trimesh.Trimesh, target_faces: int) -> trimesh.Trimesh:
     if len(mesh.faces) <= target_faces:
         return mesh
-    import fast_simplification
+    from ..meshes import simplify_arrays
 
     v = np.asarray(mesh.vertices, dtype=np.float32)
     f = np.asarray(mesh.faces)
@@ -63,7 +64,7 @@ def _decimate(mesh: trimesh.Trimesh, target_faces: int) -> trimesh.Trimesh:
         if len(f) <= target_faces:
             break
         reduction = min(0.99, 1.0 - target_faces / len(f))
-        v, f = fast_simplification.simplify(v, f, reduction)
+        v, f = simplify_arrays(v, f, reduction)
     return trimesh.Trimesh(vertices=np.asarray(v, dtype=np.float64), faces=f, process=True)
 
 

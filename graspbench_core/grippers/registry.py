@@ -107,6 +107,7 @@ def get_gripper(name: str, *, grippers_dir: str | Path | None = None) -> Gripper
         spec = _spec_from_config(name, _REAL_MODELS[name], urdf.resolve(), "real", _REAL_SOURCE)
     else:
         spec = _embedded_spec(name)
+    assert spec.urdf_path is not None  # both specs are made from a URDF path
     check_urdf_meshes(spec.urdf_path)
     spec = replace(spec, urdf_hash=_urdf_hash(Path(spec.urdf_path)))
     return _calibrated(spec)

@@ -20,7 +20,12 @@ class ChartsPanel:
             "worst cases (choosing one selects that instance; hover a point for its instance)."
         )
         self.button: viser.GuiButtonHandle = gui.add_button("Show charts")
-        self.button.on_click(lambda e: on_open() if e.client is not None else None)
+
+        def clicked(e: viser.GuiEvent) -> None:
+            if e.client is not None:
+                on_open()
+
+        self.button.on_click(clicked)
 
     def opened(self) -> None:
         """The charts are shown: the button has done its job."""

@@ -17,7 +17,8 @@ class EvaluatePanel:
     """Folder "Evaluate": a button that runs every candidate through the protocol's plan
     (:mod:`graspbench_core.protocol`), a progress bar and a status line."""
 
-    def __init__(self, gui: viser.GuiApi, *, on_evaluate: Callable[[], None]) -> None:
+    def __init__(self, gui: viser.GuiApi, *, on_evaluate: Callable[[], object]) -> None:
+        """``on_evaluate()``: run the evaluation (what it returns is ignored)."""
         with gui.add_folder("Evaluate"):
             gui.add_markdown(
                 "Outcomes of the selection's candidates, as the batch runner computes them "
@@ -29,7 +30,12 @@ class EvaluatePanel:
             self.button: viser.GuiButtonHandle = gui.add_button("Evaluate all candidates")
             self.progress: GuiProgressBarHandle = gui.add_progress_bar(0.0)
             self.status: viser.GuiMarkdownHandle = gui.add_markdown("")
-        self.button.on_click(lambda e: on_evaluate() if e.client is not None else None)
+
+        def clicked(e: viser.GuiEvent) -> None:
+            if e.client is not None:
+                on_evaluate()
+
+        self.button.on_click(clicked)
 
     def set_progress(self, fraction: float, text: str) -> None:
         """Show a step's progress: ``fraction`` (0-1) on the bar, ``text`` below it."""

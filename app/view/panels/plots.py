@@ -28,7 +28,7 @@ __all__ = [
     "worst_by_s_est",
 ]
 
-_PICK_NONE = "(choose an instance)"
+_PICK_NONE: str = "(choose an instance)"  # str: the list's other options are any labels
 MIN_REDRAW_INTERVAL_S = 1.0
 """A plot gets a new figure at most this often (see :meth:`PlotsPanel._redraw`)."""
 
@@ -70,7 +70,7 @@ _STAGE_LABELS = {
 }
 
 
-def outcome_breakdown_figure(df: pd.DataFrame, *, obj_id: int, gripper: str) -> go.Figure:
+def outcome_breakdown_figure(df: pd.DataFrame | None, *, obj_id: int, gripper: str) -> go.Figure:
     """Outcome shares per stage (library / gt / est) for one object and gripper, every known
     trial (all instances and estimators)."""
     title = f"Outcomes: object {obj_id}, {gripper}"
@@ -107,7 +107,7 @@ def outcome_breakdown_figure(df: pd.DataFrame, *, obj_id: int, gripper: str) -> 
 
 
 def s_est_figure(
-    df: pd.DataFrame,
+    df: pd.DataFrame | None,
     *,
     highlight: tuple[int, int, int, int] | None,
     gripper: str,
@@ -126,7 +126,7 @@ def s_est_figure(
     return _fixed_margins(fig, legend_below=True)
 
 
-def s_gen_figure(df: pd.DataFrame, *, obj_id: int) -> go.Figure:
+def s_gen_figure(df: pd.DataFrame | None, *, obj_id: int) -> go.Figure:
     """``S_gen`` of each gripper on this object (library rows)."""
     title = f"S_gen per gripper, object {obj_id}"
     if df is None or df.empty or not (df["stage"] == "library").any():

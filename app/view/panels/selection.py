@@ -12,7 +12,9 @@ from app.model.state import FILTERS
 
 __all__ = ["SelectionPanel", "image_label", "instance_label"]
 
-_NONE = "(none)"
+# typed str: the dropdowns' later options are any labels, not only these first ones
+_NONE: str = "(none)"
+_FIRST_CONDITION: str = "gt->gt"
 
 
 def image_label(scene_id: int, im_id: int) -> str:
@@ -49,7 +51,7 @@ class SelectionPanel:
             self.inst = gui.add_dropdown("Instance", (_NONE,))
             self.gripper = gui.add_dropdown("Gripper", tuple(grippers))
             self.estimator = gui.add_dropdown("Estimator", tuple(estimators))
-            self.condition = gui.add_dropdown("Condition", ("gt->gt",))
+            self.condition = gui.add_dropdown("Condition", (_FIRST_CONDITION,))
             self.execute_at = gui.add_dropdown(
                 "Execute at", ("estimated pose", "GT pose"), hint="where the trial's TCP goes"
             )

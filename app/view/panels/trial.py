@@ -65,17 +65,17 @@ def phase_html(phase: str, t_s: float, index: int, n: int) -> str:
 
 class TrialPanel:
     """Folder "Trial". Callbacks: ``on_run()``, ``on_seek(index)``, ``on_play(bool)``,
-    ``on_speed(factor)``."""
+    ``on_speed(factor)`` (what ``on_run`` and ``on_phase_step`` return is ignored)."""
 
     def __init__(
         self,
         gui: viser.GuiApi,
         *,
-        on_run: Callable[[], None],
+        on_run: Callable[[], object],
         on_seek: Callable[[int], None],
         on_play: Callable[[bool], None],
         on_speed: Callable[[float], None],
-        on_phase_step: Callable[[int], None] = lambda d: None,
+        on_phase_step: Callable[[int], object] = lambda d: None,
         on_loop: Callable[[bool], None] = lambda on: None,
         on_pause_on_contact: Callable[[bool], None] = lambda on: None,
         replay: bool = True,
@@ -102,7 +102,12 @@ class TrialPanel:
             self.timing = gui.add_markdown("")
         self._marks_key: tuple[tuple[int, str], ...] = ()
         self._playing = False
-        self.run_button.on_click(lambda e: on_run() if e.client is not None else None)
+
+        def run(e: viser.GuiEvent) -> None:
+            if e.client is not None:
+                on_run()
+
+        self.run_button.on_click(run)
         if replay:
             self.build_replay(gui)
 
@@ -140,13 +145,12 @@ class TrialPanel:
         self.speed.on_update(
             lambda e: on_speed(SPEEDS[e.target.value]) if e.client is not None else None
         )
-        self.phase_step.on_click(
-            lambda e: (
+
+        def phase_step(e: viser.GuiEvent) -> None:
+            if e.client is not None:
                 on_phase_step(-1 if str(e.target.value).startswith("◀") else 1)
-                if e.client is not None
-                else None
-            )
-        )
+
+        self.phase_step.on_click(phase_step)
         self.loop.on_update(
             lambda e: on_loop(bool(e.target.value)) if e.client is not None else None
         )

@@ -50,11 +50,7 @@ def legend_html() -> str:
         _swatch(COLOR_GT, "ghost gripper: the same grasp at the GT pose", opacity=0.25),
         _swatch(SELECTED_COLOR, "selected candidate"),
         _swatch(UNTESTED_COLOR, "candidate not tested yet"),
-        *(
-            _swatch(tuple(int(OUTCOME_COLORS[o][i : i + 2], 16) for i in (1, 3, 5)), o)
-            for o in OUTCOMES
-            if o in OUTCOME_COLORS
-        ),
+        *(_swatch(_hex_rgb(OUTCOME_COLORS[o]), o) for o in OUTCOMES if o in OUTCOME_COLORS),
         _swatch(CONTACT_COLOR, "contact point (replay)"),
         _swatch(PENETRATION_COLOR, "deepest penetration (collision)"),
     ]
@@ -98,8 +94,8 @@ def compact_legend_html() -> str:
 
 class ViewPanel:
     """Folder "View". Callbacks: ``on_toggle(part, visible)``, ``on_style(style)``,
-    ``on_frame()`` (frame the selected grasp), ``on_follow(bool)`` (re-frame on every
-    selection change; off: the camera stays where the user put it)."""
+    ``on_frame()`` (frame the selected grasp; its result is ignored), ``on_follow(bool)``
+    (re-frame on every selection change; off: the camera stays where the user put it)."""
 
     def __init__(
         self,
@@ -107,7 +103,7 @@ class ViewPanel:
         *,
         on_toggle: Callable[[str, bool], None],
         on_style: Callable[[str], None],
-        on_frame: Callable[[], None],
+        on_frame: Callable[[], object],
         on_follow: Callable[[bool], None],
     ) -> None:
         with gui.add_folder("View", expand_by_default=False):
@@ -139,7 +135,12 @@ class ViewPanel:
         self.gt_style.on_update(
             lambda e: on_style(str(e.target.value)) if e.client is not None else None
         )
-        self.frame_button.on_click(lambda e: on_frame() if e.client is not None else None)
+
+        def frame(e: viser.GuiEvent) -> None:
+            if e.client is not None:
+                on_frame()
+
+        self.frame_button.on_click(frame)
         self.follow.on_update(
             lambda e: on_follow(bool(e.target.value)) if e.client is not None else None
         )
