@@ -20,13 +20,12 @@ import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 from scipy import stats
 
+from .gripper_study import NONE, best_gripper_table
 from .grippers import gripper_facts
 from .metrics import (
     INSTANCE_KEYS,
     NoCandidates,
-    _order_grippers,
     _plain,
-    best_gripper_table,
     candidate_sets,
     compounded_error_table,
     estimator_comparison_table,
@@ -36,6 +35,7 @@ from .metrics import (
     mean_s_gen_table,
     mesh_source_outcome_table,
     mesh_source_s_gen_table,
+    order_grippers,
     outcome_table,
     robust_share_table,
     s_est_table,
@@ -185,12 +185,15 @@ def _gripper_s_gen(
     labels: GripperLabels | None = None,
     candidates: str = "candidates",
 ) -> go.Figure:
-    title = f"S_gen per object and gripper ({mesh_source} meshes, {candidates})"
+    title = (
+        f"S_gen per object and gripper ({mesh_source} meshes, {candidates}; objects by mean S_gen)"
+    )
     sg = sg[sg["mesh_source"] == mesh_source]
     if sg.empty:
         return _empty_figure(title, f"no library rows for mesh source {mesh_source!r}")
     grid = sg.pivot(index="obj_id", columns="gripper", values="s_gen")
-    grid = grid[_order_grippers(list(grid.columns))]
+    grid = grid[order_grippers(list(grid.columns))]
+    grid = grid.loc[grid.mean(axis=1).sort_values(ascending=False, kind="stable").index]
     fig = go.Figure(
         go.Heatmap(
             z=grid.to_numpy(),
@@ -223,19 +226,34 @@ def gripper_s_gen_figure(df: pd.DataFrame, *, mesh_source: str = "gt") -> go.Fig
 
 
 def _best_gripper(best: pd.DataFrame, labels: GripperLabels | None = None) -> go.Figure:
-    title = "Best gripper per object (number of objects, ties split)"
-    if best.empty:
-        return _empty_figure(title, "no library rows on gt meshes")
-    fig = go.Figure(
-        go.Bar(
-            x=[_display(g, labels) for g in best["gripper"]],
-            y=best["n_best"],
-            customdata=best["objects"],
-            hovertemplate="%{x}: %{y:.2f} objects<br>ids: %{customdata}<extra></extra>",
-            marker_color="#1f77b4",
-        )
+    title = (
+        "Best gripper per object (ties counted for every tied gripper; none: no gripper grasps "
+        "it)<br><sup>clearly: the best S_gen's bootstrap interval over candidates excludes the "
+        "runner-up's</sup>"
     )
-    fig.update_layout(title=title, yaxis_title="objects", height=400)
+    if best.empty or not best["n_best"].sum():
+        return _empty_figure(title, "no library rows on gt meshes")
+    x = [NONE if g == NONE else _display(g, labels) for g in best["gripper"]]
+    parts = [
+        ("best alone, clearly", best["n_clear"], "#1f77b4"),
+        ("best alone, not distinguishable", best["n_best_alone"] - best["n_clear"], "#9ecae1"),
+        ("tied for best", best["n_tied"], "#fdae6b"),
+    ]
+    fig = go.Figure()
+    for name, y, colour in parts:
+        colours = ["#7f7f7f" if g == NONE else colour for g in best["gripper"]]
+        fig.add_trace(
+            go.Bar(
+                x=x,
+                y=y,
+                name=name,
+                marker_color=colours,
+                customdata=best["objects"],
+                hovertemplate=f"%{{x}}: %{{y}} objects {name}"
+                "<br>ids: %{customdata}<extra></extra>",
+            )
+        )
+    fig.update_layout(title=title, barmode="stack", yaxis_title="objects", height=420)
     return fig
 
 
@@ -247,7 +265,10 @@ def best_gripper_figure(df: pd.DataFrame, *, mesh_source: str = "gt") -> go.Figu
 def _mean_s_gen(
     mean: pd.DataFrame, labels: GripperLabels | None = None, candidates: str = "candidates"
 ) -> go.Figure:
-    title = f"Mean S_gen per gripper over objects (gt meshes, {candidates}; error bar: std)"
+    title = (
+        f"Mean S_gen per gripper over objects (gt meshes, {candidates}; error bar: 95 % "
+        "bootstrap interval over objects)"
+    )
     n_empty = int(mean["n_no_candidates"].sum()) if "n_no_candidates" in mean else 0
     if n_empty:
         title += (
@@ -259,7 +280,12 @@ def _mean_s_gen(
         go.Bar(
             x=[_display(g, labels) for g in mean["gripper"]],
             y=mean["mean_s_gen"],
-            error_y={"type": "data", "array": mean["std_s_gen"]},
+            error_y={
+                "type": "data",
+                "symmetric": False,
+                "array": mean["ci_high"] - mean["mean_s_gen"],
+                "arrayminus": mean["mean_s_gen"] - mean["ci_low"],
+            },
             customdata=mean["n_objects"],
             hovertemplate="%{x}: %{y:.3f} over %{customdata} objects<extra></extra>",
             marker_color="#2ca02c",

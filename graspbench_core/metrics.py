@@ -30,14 +30,13 @@ import pandas as pd
 
 from .grippers import GRIPPER_NAMES, gripper_facts
 from .results_schema import POSE_ERROR_COLUMNS
-from .statistics import INSTANCE_KEYS, paired_comparison
+from .statistics import INSTANCE_KEYS, bootstrap_mean_ci, paired_comparison
 from .vocabulary import CONDITIONS, OUTCOMES
 
 __all__ = [
     "INSTANCE_KEYS",
     "OUTCOME_SHARE_DEFINITION",
     "NoCandidates",
-    "best_gripper_table",
     "candidate_sets",
     "compounded_error_table",
     "estimator_comparison_table",
@@ -47,6 +46,7 @@ __all__ = [
     "mean_s_gen_table",
     "mesh_source_outcome_table",
     "mesh_source_s_gen_table",
+    "order_grippers",
     "outcome_table",
     "robust_share_table",
     "s_est_readings",
@@ -75,7 +75,7 @@ def _rows(df: pd.DataFrame, stage: str) -> pd.DataFrame:
     return df[df["stage"] == stage]
 
 
-def _order_grippers(names: Sequence[str]) -> list[str]:
+def order_grippers(names: Sequence[str]) -> list[str]:
     known = [g for g in GRIPPER_NAMES if g in set(names)]
     return known + sorted(set(names) - set(GRIPPER_NAMES))
 
@@ -187,9 +187,9 @@ def mean_s_gen_table(
     """Mean (and std) over objects of ``S_gen`` per gripper, on ``mesh_source``'s meshes.
 
     Columns: ``gripper, n_objects, n_no_candidates`` (objects on which the sampler found no
-    candidate: ``S_gen = 0`` in the mean), ``mean_s_gen, std_s_gen, max_width_mm`` (the
-    gripper's maximum jaw opening from :func:`~graspbench_core.grippers.gripper_facts`, NaN for
-    unknown names).
+    candidate: ``S_gen = 0`` in the mean), ``mean_s_gen, std_s_gen``, ``ci_low, ci_high`` (the
+    95 % bootstrap interval of the mean over objects), ``max_width_mm`` (the gripper's maximum
+    jaw opening from :func:`~graspbench_core.grippers.gripper_facts`, NaN for unknown names).
     """
     sg = s_gen_table(df, no_candidates=no_candidates)
     sg = sg[sg["mesh_source"] == mesh_source].assign(empty=lambda d: d["n_candidates"] == 0)
@@ -203,36 +203,12 @@ def mean_s_gen_table(
         )
         .reset_index()
     )
+    cis = [bootstrap_mean_ci(sg.loc[sg["gripper"] == g, "s_gen"]) for g in out["gripper"]]
+    out["ci_low"] = [c[1] for c in cis]
+    out["ci_high"] = [c[2] for c in cis]
     out["max_width_mm"] = [_max_width_mm(g) for g in out["gripper"]]
-    order = _order_grippers(list(out["gripper"]))
+    order = order_grippers(list(out["gripper"]))
     return out.set_index("gripper").loc[order].reset_index()
-
-
-def best_gripper_table(
-    df: pd.DataFrame, *, mesh_source: str = "gt", no_candidates: NoCandidates = ()
-) -> pd.DataFrame:
-    """How many objects each gripper grasps best (highest ``S_gen``) on ``mesh_source``'s meshes.
-
-    An object whose best ``S_gen`` is shared by ``k`` grippers adds ``1/k`` to each, so
-    ``n_best`` sums to the number of objects. Columns: ``gripper, n_best, objects`` (the ids, space
-    separated). Every gripper with library rows is listed, also with ``n_best = 0``.
-    """
-    sg = s_gen_table(df, no_candidates=no_candidates)
-    sg = sg[sg["mesh_source"] == mesh_source]
-    grippers = _order_grippers(list(sg["gripper"].unique()))
-    if sg.empty:
-        return pd.DataFrame({"gripper": [], "n_best": [], "objects": []})
-    best = sg["s_gen"].to_numpy() == sg.groupby("obj_id")["s_gen"].transform("max").to_numpy()
-    winners = sg[best].copy()
-    winners["credit"] = 1.0 / winners.groupby("obj_id")["gripper"].transform("size")
-    agg = winners.groupby("gripper").agg(
-        n_best=("credit", "sum"),
-        objects=("obj_id", lambda s: " ".join(str(int(v)) for v in sorted(s))),
-    )
-    agg = agg.reindex(grippers)
-    agg["n_best"] = agg["n_best"].fillna(0.0)
-    agg["objects"] = agg["objects"].fillna("")
-    return agg.rename_axis("gripper").reset_index()
 
 
 def mesh_source_s_gen_table(df: pd.DataFrame, *, no_candidates: NoCandidates = ()) -> pd.DataFrame:
@@ -260,7 +236,7 @@ def mesh_source_s_gen_table(df: pd.DataFrame, *, no_candidates: NoCandidates = (
         return out
     rank_m = {m: i for i, m in enumerate(_order_mesh_sources(list(out["mesh_source"].unique())))}
     grippers = [g for g in out["gripper"].unique() if g != "all"]
-    rank_g = {g: i for i, g in enumerate([*_order_grippers(grippers), "all"])}
+    rank_g = {g: i for i, g in enumerate([*order_grippers(grippers), "all"])}
     rank_e = {"same mesh": 0, "gt object": 1}
     order = np.lexsort(
         [out["gripper"].map(rank_g), out["mesh_source"].map(rank_m), out["executed_on"].map(rank_e)]
@@ -407,7 +383,7 @@ def gripper_outcome_table(df: pd.DataFrame) -> pd.DataFrame:
     width.index = width.index.astype(str)
     table["max_width_mm"] = [_max_width_mm(g) for g in table["gripper"]]
     table["mean_success_width_mm"] = table["gripper"].map(width).astype(float)
-    order = _order_grippers(list(table["gripper"]))
+    order = order_grippers(list(table["gripper"]))
     return table.set_index("gripper").loc[order].reset_index()
 
 

@@ -186,10 +186,17 @@ def test_s_est_counts_only_grasps_that_succeeded_at_the_true_pose() -> None:
     }
 
 
-def test_best_gripper_splits_ties() -> None:
+def test_best_gripper_reports_ties_as_ties_and_ungraspable_objects_as_none() -> None:
     recs = []
-    # obj 1: franka 2/4, wsg_50 2/4 (tie); obj 2: franka 1/4, wsg_50 3/4
-    for obj, grip, n_ok in [(1, "franka", 2), (1, "wsg_50", 2), (2, "franka", 1), (2, "wsg_50", 3)]:
+    # obj 1: franka 2/4, wsg_50 2/4 (tie); obj 2: franka 1/4, wsg_50 3/4; obj 3: nobody
+    for obj, grip, n_ok in [
+        (1, "franka", 2),
+        (1, "wsg_50", 2),
+        (2, "franka", 1),
+        (2, "wsg_50", 3),
+        (3, "franka", 0),
+        (3, "wsg_50", 0),
+    ]:
         for g in range(4):
             recs.append(
                 _row(
@@ -201,11 +208,17 @@ def test_best_gripper_splits_ties() -> None:
             )
     df = _frame(recs)
     best = best_gripper_table(df).set_index("gripper")
-    assert best.loc["franka", "n_best"] == 0.5 and best.loc["wsg_50", "n_best"] == 1.5
+    assert list(best.index) == ["franka", "wsg_50", "none"]
+    assert (best.loc["franka", "n_best_alone"], best.loc["franka", "n_tied"]) == (0, 1)
+    assert (best.loc["wsg_50", "n_best_alone"], best.loc["wsg_50", "n_tied"]) == (1, 1)
     assert best.loc["wsg_50", "objects"] == "1 2" and best.loc["franka", "objects"] == "1"
+    assert best.loc["none", "n_best"] == 1 and best.loc["none", "objects"] == "3"
+    # 3/4 against 1/4 over 4 candidates each: not distinguishable
+    assert best.loc["wsg_50", "n_clear"] == 0
     mean = mean_s_gen_table(df).set_index("gripper")
-    assert mean.loc["franka", "mean_s_gen"] == pytest.approx((0.5 + 0.25) / 2)
-    assert mean.loc["wsg_50", "std_s_gen"] == pytest.approx(0.125)
+    assert mean.loc["franka", "mean_s_gen"] == pytest.approx((0.5 + 0.25 + 0) / 3)
+    assert mean.loc["wsg_50", "ci_low"] <= mean.loc["wsg_50", "mean_s_gen"]
+    assert mean.loc["wsg_50", "mean_s_gen"] <= mean.loc["wsg_50", "ci_high"]
     assert mean.loc["franka", "max_width_mm"] == pytest.approx(80.0)
     assert list(mean.index) == ["franka", "wsg_50"]
 
@@ -272,8 +285,14 @@ def test_figures_show_the_table_numbers(rows: pd.DataFrame) -> None:
     assert isinstance(heat, go.Heatmap)
     indep = _indep_s_gen(rows)
     assert list(heat.x) == ["Franka Hand", "WSG 50", "Robotiq 3F"]
-    for i, obj in enumerate([1, 2, 3, 4, 6]):
-        for j, grip in enumerate(["franka", "wsg_50", "robotiq_3f"]):
+    grippers = ["franka", "wsg_50", "robotiq_3f"]
+    # objects sorted by their mean S_gen over grippers, best grasped first (the paper's order)
+    mean = {o: np.mean([ok / n for (m, g, oo), (ok, n) in indep.items() if m == "gt" and oo == o])
+            for o in [1, 2, 3, 4, 6]}  # fmt: skip
+    order = sorted(mean, key=lambda o: -mean[o])
+    assert list(heat.y) == [f"obj {o}" for o in order]
+    for i, obj in enumerate(order):
+        for j, grip in enumerate(grippers):
             ok, n = indep[("gt", grip, obj)]
             assert heat.z[i][j] == pytest.approx(ok / n)
 
@@ -354,12 +373,12 @@ def test_report_csvs_match_independent_numbers(
     credit: Counter = Counter()
     for obj in {k[2] for k in indep}:
         s = {g: ok / n for (m, g, o), (ok, n) in indep.items() if m == "gt" and o == obj}
-        winners = [g for g, v in s.items() if v == max(s.values())]
-        for g in winners:
-            credit[g] += 1 / len(winners)
-    assert {r.gripper: r.n_best for r in best.itertuples()} == pytest.approx(
-        {g: credit.get(g, 0.0) for g in ["franka", "wsg_50", "robotiq_3f"]}
-    )
+        winners = [g for g, v in s.items() if v == max(s.values())] if max(s.values()) else []
+        for g in winners or ["none"]:
+            credit[g] += 1  # a tie counts for every tied gripper
+    assert {r.gripper: r.n_best for r in best.itertuples()} == {
+        g: credit.get(g, 0) for g in ["franka", "wsg_50", "robotiq_3f", "none"]
+    }
 
     est_out = pd.read_csv(out.with_name("report-estimator_outcomes.csv"))
     est_counts: Counter = Counter(
