@@ -29,6 +29,7 @@ given relative to the dataset root, which is tried second)::
                                              # inside the object (the paper keeps them)
 
     [evaluation]
+    gripper = "all"                          # or "best": each object with its best gripper
     missing = "fail"                         # an instance the estimator missed: S_est 0
                                              # ("fail", the paper) or no rows ("skip")
 
@@ -170,6 +171,10 @@ class ExperimentConfig:
     object_mass: float | str | None = None
     """``[trial] object_mass``: kg for every object, ``"ycb"`` for each object's measured mass,
     None for the trial's default (``TrialSettings.object_mass_kg``)."""
+    evaluation_gripper: Literal["all", "best"] = "all"
+    """``[evaluation] gripper``: evaluate every object with every gripper (``all``), or with the
+    gripper that ranks first on the object's library (``best``: highest ``S_gen``, ties broken
+    by the order of ``grippers``; the published code's ``--gripper auto``)."""
 
     def object_mass_kg(self, obj_id: int) -> float | None:
         """The physical mass of object ``obj_id`` in this experiment (None: the trial default)."""
@@ -457,8 +462,13 @@ def load_config(path: str | Path) -> ExperimentConfig:
     objects = tuple(int(v) for v in raw_objects)
 
     raw_grippers, gkey = top_or_dataset("grippers")
+    every_best = raw_grippers == "best"  # libraries for all nine, evaluations with the best
+    if every_best:
+        raw_grippers = list(GRIPPER_NAMES)
     if not isinstance(raw_grippers, list) or not raw_grippers:
-        raise ld.error(gkey, f"expected a non-empty list of gripper names, got {raw_grippers!r}")
+        raise ld.error(
+            gkey, f"expected a non-empty list of gripper names or \"best\", got {raw_grippers!r}"
+        )
     for g in raw_grippers:
         if g not in GRIPPER_NAMES:
             raise ld.error(
@@ -567,7 +577,16 @@ def load_config(path: str | Path) -> ExperimentConfig:
         raise ld.error("sampling.collision_free", f"expected true or false, got {collision_free!r}")
 
     evaluation = ld.table(data, "evaluation", required=False)
-    ld.check_keys(evaluation, "evaluation", ("missing",))
+    ld.check_keys(evaluation, "evaluation", ("missing", "gripper"))
+    evaluation_gripper = evaluation.get("gripper", "best" if every_best else "all")
+    if evaluation_gripper not in ("all", "best"):
+        raise ld.error(
+            "evaluation.gripper",
+            "expected 'all' (every object with every gripper) or 'best' (each object with the "
+            f"gripper that ranks first on its library), got {evaluation_gripper!r}",
+        )
+    if every_best and evaluation_gripper != "best":
+        raise ld.error("evaluation.gripper", "grippers = \"best\" evaluates with the best gripper")
     missing = evaluation.get("missing", "fail")
     if missing not in ("fail", "skip"):
         raise ld.error(
@@ -627,6 +646,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
         collision_free=collision_free,
         missing=missing,
         object_mass=object_mass,
+        evaluation_gripper=evaluation_gripper,
     )
 
 

@@ -320,9 +320,10 @@ def _top_keys() -> tuple[ConfigKey, ...]:
         ),
         ConfigKey(
             "grippers",
-            "list of strings",
-            f"Grippers to run, each listed once; known: {_code_list(GRIPPER_NAMES)}. May be a "
-            "key of `[dataset]` instead.",
+            'list of strings, or `"best"`',
+            f"Grippers to run, each listed once; known: {_code_list(GRIPPER_NAMES)}. "
+            '`"best"`: libraries for all nine, each object evaluated with its best one '
+            '(`[evaluation] gripper = "best"`). May be a key of `[dataset]` instead.',
             required=True,
             example=["franka", "robotiq_2f_85"],
             attribute="grippers",
@@ -578,6 +579,17 @@ def reference() -> tuple[ConfigTable, ...]:
             False,
             "How instances are scored.",
             (
+                ConfigKey(
+                    "gripper",
+                    '`"all"` or `"best"`',
+                    "Which grippers evaluate an object: `all` (every gripper of `grippers`) or "
+                    "`best` (the one with the highest S_gen on the object's library, a tie "
+                    "broken by the order of `grippers`; the published code's `--gripper "
+                    "auto`). The choice is recorded in the store's plan; `graspbench status` "
+                    "lists it.",
+                    default="all",
+                    attribute="evaluation_gripper",
+                ),
                 ConfigKey(
                     "missing",
                     '`"fail"` or `"skip"`',

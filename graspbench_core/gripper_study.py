@@ -15,6 +15,8 @@ From the library rows of one mesh source (default the GT meshes):
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pandas as pd
 
@@ -26,6 +28,7 @@ __all__ = [
     "best_gripper_share",
     "best_gripper_table",
     "best_grippers",
+    "choose_best_grippers",
     "gripper_ranking",
 ]
 
@@ -157,3 +160,44 @@ def best_gripper_table(
     grippers = order_grippers(list(sg["gripper"].astype(str).unique()))
     best = best_grippers(df, mesh_source=mesh_source, no_candidates=no_candidates)
     return best_gripper_share(best, grippers)
+
+
+def choose_best_grippers(
+    df: pd.DataFrame,
+    *,
+    mesh_sources: list[str],
+    objects: list[int],
+    grippers: list[str],
+    no_candidates: NoCandidates = (),
+) -> list[dict[str, Any]]:
+    """The gripper each object is evaluated with under ``[evaluation] gripper = "best"``: per
+    (mesh source, object), the gripper of ``grippers`` with the highest ``S_gen`` on that
+    library, a tie broken by the order of ``grippers`` (the first listed wins), an object no
+    gripper grasps given the first gripper. One record per pair: ``mesh_source, obj_id,
+    gripper, s_gen, tied_with`` (the other grippers at the same ``S_gen``, space separated) and
+    ``why`` (``best``, ``tie broken by the grippers' order`` or ``no gripper grasps it``)."""
+    out: list[dict[str, Any]] = []
+    for source in mesh_sources:
+        sg = _library(df, source, no_candidates).set_index(["obj_id", "gripper"])["s_gen"]
+        for obj in objects:
+            s = {g: float(sg.get((obj, g), 0.0)) for g in grippers}
+            top = max(s.values())
+            tied = [g for g in grippers if s[g] == top]
+            why = (
+                "no gripper grasps it"
+                if top == 0
+                else "best"
+                if len(tied) == 1
+                else "tie broken by the grippers' order"
+            )
+            out.append(
+                {
+                    "mesh_source": source,
+                    "obj_id": int(obj),
+                    "gripper": tied[0],
+                    "s_gen": top,
+                    "tied_with": " ".join(tied[1:]),
+                    "why": why,
+                }
+            )
+    return out

@@ -441,12 +441,18 @@ def run_experiment(
         )
         _run_stage("library", lib_tasks, ctx)
         t_plan = time.perf_counter()
+        choices, gripper_of = (
+            _best_gripper_choice(cfg, store, lib_tasks)
+            if cfg.evaluation_gripper == "best"
+            else ([], None)
+        )
         eval_tasks, summary.missed_instances = plan_eval_tasks(
             cfg,
             dataset,
             library_successes(store),
             matched=matched.result(),
             fragile=library_successes(store, robust=False),
+            gripper_of=gripper_of,
         )
         log.info(
             "planned %d evaluation tasks in %.1f s", len(eval_tasks), time.perf_counter() - t_plan
@@ -454,6 +460,7 @@ def run_experiment(
         store.write_plan(
             [t.task_id for t in lib_tasks] + [t.task_id for t in eval_tasks],
             instances=instance_counts(cfg, dataset, matched.result()[0]),
+            gripper_choice=choices,
         )
         # An evaluation needs its library: tasks whose library failed wait for a rerun.
         done = store.done_tasks()
@@ -481,3 +488,39 @@ def _expected_tasks(store: ResultsStore) -> int | None:
     if planned is None:
         return None
     return len(set(planned) - store.done_tasks())
+
+
+def _best_gripper_choice(
+    cfg: ExperimentConfig, store: ResultsStore, lib_tasks: list[LibraryTask]
+) -> tuple[list[dict[str, Any]], dict[tuple[str, int], str]]:
+    """``[evaluation] gripper = "best"``: the gripper each (planning mesh, object) is evaluated
+    with, from its stored libraries (:func:`~graspbench_core.gripper_study.choose_best_grippers`);
+    an object whose libraries are not all done yet gets none (its evaluations wait)."""
+    from .gripper_study import choose_best_grippers
+
+    done = store.done_tasks()
+    sources = list(dict.fromkeys(e.planned_on for e in cfg.evaluations()))
+    complete = [
+        o
+        for o in cfg.objects
+        if all(t.task_id in done for t in lib_tasks if t.obj_id == o and t.mesh_source in sources)
+    ]
+    incomplete = sorted(set(cfg.objects) - set(complete))
+    if incomplete:
+        log.warning("objects %s: a library is missing, their evaluations wait", incomplete)
+    rows = store.read(where={"stage": "library"}) if complete else None
+    choices = (
+        choose_best_grippers(
+            rows,
+            mesh_sources=sources,
+            objects=complete,
+            grippers=list(cfg.grippers),
+            no_candidates=store.libraries_without_candidates(),
+        )
+        if rows is not None
+        else []
+    )
+    for c in choices:
+        log.info("object %s (%s): evaluated with %s (%s)", c["obj_id"], c["mesh_source"],
+                 c["gripper"], c["why"])  # fmt: skip
+    return choices, {(str(c["mesh_source"]), int(c["obj_id"])): str(c["gripper"]) for c in choices}

@@ -642,19 +642,29 @@ class ResultsStore:
     # -- plan --------------------------------------------------------------------------------
 
     def write_plan(
-        self, task_ids: Iterable[str], *, instances: Sequence[Mapping[str, Any]] = ()
+        self,
+        task_ids: Iterable[str],
+        *,
+        instances: Sequence[Mapping[str, Any]] = (),
+        gripper_choice: Sequence[Mapping[str, Any]] = (),
     ) -> None:
         """Save the runner's full task list (replacing any earlier plan) for progress reports.
 
         ``instances``: one record per (condition, estimator) with the GT instance counts of the
         plan (``n_instances``, ``n_detected``, ``n_missed``, ``missing``), which rows alone
-        cannot tell (a skipped missed instance has none).
+        cannot tell (a skipped missed instance has none). ``gripper_choice``: with
+        ``[evaluation] gripper = "best"``, the gripper each (mesh source, object) is evaluated
+        with and why (:func:`~graspbench_core.gripper_study.choose_best_grippers`).
         """
         self._writable()
         ids = sorted(set(task_ids))
         for tid in ids:
             _task_filename(tid)
-        plan = {"tasks": ids, "instances": [dict(r) for r in instances]}
+        plan = {
+            "tasks": ids,
+            "instances": [dict(r) for r in instances],
+            "gripper_choice": [dict(r) for r in gripper_choice],
+        }
         _atomic_write_text(self.root / _PLAN, json.dumps(plan))
 
     def _plan(self) -> dict[str, Any] | None:
@@ -670,6 +680,12 @@ class ResultsStore:
         if not isinstance(instances, list) or not all(isinstance(r, dict) for r in instances):
             raise ValueError(f"{path}: 'instances' must be a list of objects; {_PLAN_FIX}")
         return plan
+
+    def planned_gripper_choice(self) -> list[dict[str, Any]]:
+        """The plan's ``gripper_choice`` records (empty without a plan or a best-gripper run)."""
+        plan = self._plan()
+        choice = (plan or {}).get("gripper_choice", [])
+        return [dict(r) for r in choice if isinstance(r, dict)] if isinstance(choice, list) else []
 
     def planned_instances(self) -> list[dict[str, Any]]:
         """The plan's instance counts per (condition, estimator); [] without a plan."""

@@ -257,12 +257,15 @@ def plan_eval_tasks(
     *,
     matched: tuple[list[MatchedInstance], int] | None = None,
     fragile: dict[tuple[str, str, int], tuple[int, ...]] | None = None,
+    gripper_of: dict[tuple[str, int], str] | None = None,
 ) -> tuple[list[EvalTask], int]:
     """Evaluation tasks for every (condition, estimator, gripper, matched GT instance).
 
     ``library_successes[(mesh_source, gripper, obj_id)]`` are the successful candidate ids;
     ``matched`` is :func:`match_instances`' answer when already computed; ``fragile`` the
-    library's knife-edge grasps per key (``robust = False`` rows).
+    library's knife-edge grasps per key (``robust = False`` rows); ``gripper_of[(mesh_source,
+    obj_id)]``, when given, the one gripper each object is evaluated with (``[evaluation]
+    gripper = "best"``) instead of every configured gripper.
     Returns the tasks and the number of (evaluation, instance) pairs without an estimate.
     """
     matches, missed = matched if matched is not None else match_instances(cfg, dataset)
@@ -271,7 +274,10 @@ def plan_eval_tasks(
     for m in matches:
         inst = m.instance
         info = dataset.info(inst.obj_id)
-        for gripper in cfg.grippers:
+        chosen = None if gripper_of is None else gripper_of.get((m.planned_on, inst.obj_id))
+        if gripper_of is not None and chosen is None:
+            continue  # its libraries are not all done: no best gripper yet
+        for gripper in cfg.grippers if chosen is None else (chosen,):
             lib_key = (m.planned_on, gripper, inst.obj_id)
             tasks.append(
                 EvalTask(

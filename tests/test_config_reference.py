@@ -337,7 +337,8 @@ def test_every_documented_default_is_the_one_load_config_applies(folder: Path) -
                 assert getattr(cfg, key.attribute) == as_loaded(key.default), key.name
                 assert same_config(cfg, full), key.name
             checked += 1
-    assert checked == len(TABLES["trial"].keys) - 1 + 4  # + n_candidates, seed, ... missing
+    # + n_candidates, seed, collision_free, [evaluation] gripper and missing
+    assert checked == len(TABLES["trial"].keys) - 1 + 5
 
 
 def test_a_trial_key_written_at_its_default_changes_the_config_hash(folder: Path) -> None:

@@ -74,3 +74,57 @@ def test_ranking_and_best_gripper_match_the_rows(library_store: Path, tmp_path: 
     written = pd.read_csv(f"{out}.csv")
     pd.testing.assert_frame_equal(written, ranking, check_dtype=False)
     assert Path(f"{out}.md").read_text() in printed
+
+
+def test_each_object_is_evaluated_with_its_best_gripper(tmp_path: Path, capsys) -> None:
+    """``[evaluation] gripper = "best"``: the evaluation rows of each object are its best
+    gripper's (highest S_gen on its library, ties by the config's order), the choice is in the
+    plan and ``status`` names it."""
+    cfg = load_config(
+        experiment_toml(
+            tmp_path / "exp.toml",
+            store=tmp_path / "store",
+            objects=(2, 6),
+            grippers=("robotiq_2f_85", "franka"),
+            n_candidates=10,
+            extra='[evaluation]\ngripper = "best"\n',
+        )
+    )
+    assert cfg.evaluation_gripper == "best"
+    run_experiment(cfg, executor="serial")
+    store = ResultsStore.open(cfg.store, read_only=True)
+    rows = store.read(categorical=False)
+    lib = rows[rows["stage"] == "library"]
+    choice = {c["obj_id"]: c for c in store.planned_gripper_choice()}
+    assert set(choice) == {2, 6}
+    for obj in (2, 6):
+        s = (
+            lib[lib.obj_id == obj]
+            .groupby("gripper")["outcome"]
+            .apply(lambda o: (o == "success").mean())
+        )
+        top = s.max()
+        expected = next(g for g in cfg.grippers if s[g] == top)  # ties: the config's order
+        assert choice[obj]["gripper"] == expected and choice[obj]["s_gen"] == pytest.approx(top)
+        evaluated = set(rows[(rows.obj_id == obj) & rows.stage.isin(["gt", "est"])].gripper)
+        assert evaluated <= {expected}
+        if top > 0:
+            assert evaluated == {expected}
+    assert main(["status", str(cfg.store)]) == 0
+    out = capsys.readouterr().out
+    assert "evaluated with the best gripper" in out
+    for obj, c in choice.items():
+        assert f"obj {obj} (gt): {c['gripper']}" in out
+
+
+def test_grippers_best_means_all_nine_libraries_and_best_evaluation(tmp_path: Path) -> None:
+    from graspbench_core.config import ConfigError
+    from graspbench_core.grippers import GRIPPER_NAMES
+
+    path = experiment_toml(tmp_path / "exp.toml", store=tmp_path / "s")
+    path.write_text(path.read_text().replace('grippers = ["franka"]', 'grippers = "best"'))
+    cfg = load_config(path)
+    assert cfg.grippers == tuple(GRIPPER_NAMES) and cfg.evaluation_gripper == "best"
+    path.write_text(path.read_text() + '\n[evaluation]\ngripper = "everything"\n')
+    with pytest.raises(ConfigError, match=r"evaluation\.gripper: expected 'all'"):
+        load_config(path)

@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
         out["instances"] = counts.to_dict("records")
         out["s_est"] = ci.to_dict("records")
         out["s_est_robust"] = ci_robust.to_dict("records")
+        out["gripper_choice"] = store.planned_gripper_choice()
         print(json.dumps(out, indent=2, sort_keys=True, default=_json_scalar))
         return 0
     meta = store.metadata
@@ -68,6 +69,16 @@ def run(args: argparse.Namespace) -> int:
         counts = "".join(f"{s.outcome_counts[o]:>12,}" for o in OUTCOMES)
         print(f"{s.stage:<10}{s.n_rows:>12,}{counts}")
     print(f"{'total':<10}{prog.n_rows:>12,}")
+    choice = store.planned_gripper_choice()
+    if choice:
+        print()
+        print("evaluated with the best gripper of each object's library:")
+        for c in choice:
+            tie = f", tied with {c['tied_with']}" if c.get("tied_with") else ""
+            print(
+                f"  obj {c['obj_id']} ({c['mesh_source']}): {c['gripper']} "
+                f"(S_gen {float(c['s_gen']):.3f}; {c['why']}{tie})"
+            )
     rate = store.recent_task_rate(window_s=600.0)
     if rate > 0:
         line = f"recent rate: {rate * 60:.1f} tasks/min (last 10 min)"
