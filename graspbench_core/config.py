@@ -467,7 +467,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
         raw_grippers = list(GRIPPER_NAMES)
     if not isinstance(raw_grippers, list) or not raw_grippers:
         raise ld.error(
-            gkey, f"expected a non-empty list of gripper names or \"best\", got {raw_grippers!r}"
+            gkey, f'expected a non-empty list of gripper names or "best", got {raw_grippers!r}'
         )
     for g in raw_grippers:
         if g not in GRIPPER_NAMES:
@@ -586,7 +586,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
             f"gripper that ranks first on its library), got {evaluation_gripper!r}",
         )
     if every_best and evaluation_gripper != "best":
-        raise ld.error("evaluation.gripper", "grippers = \"best\" evaluates with the best gripper")
+        raise ld.error("evaluation.gripper", 'grippers = "best" evaluates with the best gripper')
     missing = evaluation.get("missing", "fail")
     if missing not in ("fail", "skip"):
         raise ld.error(
