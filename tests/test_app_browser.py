@@ -310,8 +310,13 @@ def test_run_trial_streams_phases_and_matches_direct_call(demo_server, demo_data
     assert outcome == direct.outcome
     order = ["spawn", "approach", "close", "lift", "hold"]
     seen = [p for p in phases if p in order]
-    assert {"close", "lift"} <= set(seen), phases
+    # the label streamed the phases in protocol order (a loaded machine may skip a short one
+    # between two polls) ...
+    assert len(set(seen)) >= 2, phases
     assert [order.index(p) for p in seen] == sorted(order.index(p) for p in seen)
+    # ... and the phase strip lists every phase the trial went through
+    marks = page.locator("[data-phase-marks]").first.get_attribute("data-phase-marks") or ""
+    assert {"close", "lift"} <= set(marks.split(",")), (marks, phases)
     assert len(set(positions)) >= 3, "the gripper node did not move while streaming"
     # the page ends on the last recorded TCP position (read after the last frame's label:
     # the pose sample inside the loop may predate the frame that ended it)
