@@ -782,11 +782,18 @@ def mesh_source_s_gen_figure(df: pd.DataFrame) -> go.Figure:
 
 
 def _mesh_source_outcomes(table: pd.DataFrame) -> go.Figure:
-    title = "Library outcomes per mesh source"
+    title = (
+        "Library outcomes per mesh source: simulated on the mesh planned on, and (on GT) the "
+        "same candidates executed on the GT object"
+    )
     if table.empty:
         return _empty_figure(title, "no library rows")
     fig = go.Figure()
-    _stacked_outcomes(fig, table, list(table["mesh_source"]))
+    x = [
+        str(m) if r == "same mesh" else f"{m} (on GT)"
+        for r, m in zip(table["executed_on"], table["mesh_source"], strict=True)
+    ]
+    _stacked_outcomes(fig, table, x)
     fig.update_layout(title=title, barmode="stack", yaxis_title="share of candidates", height=400)
     fig.update_yaxes(tickformat=".0%", range=[0, 1])
     return fig

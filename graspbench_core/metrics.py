@@ -421,8 +421,19 @@ def estimator_outcome_table(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def mesh_source_outcome_table(df: pd.DataFrame) -> pd.DataFrame:
-    table = outcome_table(_rows(df, "library"), by=["mesh_source"])
-    if table.empty:
-        return table
-    order = _order_mesh_sources(list(table["mesh_source"]))
-    return table.set_index("mesh_source").loc[order].reset_index()
+    """Outcome counts and shares of the library trials per mesh source, in both readings:
+    ``executed_on == "same mesh"`` (simulated on the mesh they were planned on) and, when a
+    reconstruction has ``library_on_gt`` rows, ``"gt object"`` (its candidates executed on the
+    GT object). Columns: ``executed_on, mesh_source`` and :func:`outcome_table`'s."""
+    parts = []
+    for reading, stage in (("same mesh", "library"), ("gt object", "library_on_gt")):
+        table = outcome_table(_rows(df, stage), by=["mesh_source"])
+        if table.empty:
+            continue
+        order = _order_mesh_sources(list(table["mesh_source"]))
+        table = table.set_index("mesh_source").loc[order].reset_index()
+        table.insert(0, "executed_on", reading)
+        parts.append(table)
+    if not parts:
+        return outcome_table(_rows(df, "library"), by=["mesh_source"]).assign(executed_on=[])
+    return pd.concat(parts, ignore_index=True)

@@ -28,6 +28,8 @@ from graspbench_core.figures import (
     gripper_outcome_figure,
     gripper_s_gen_figure,
     mean_s_gen_table,
+    mesh_source_outcome_figure,
+    mesh_source_outcome_table,
     s_est_scatter_figure,
     s_est_table,
     s_est_vs_pose_error_figure,
@@ -489,3 +491,27 @@ def test_error_grid_has_one_panel_per_pose_error_with_its_rho(rows: pd.DataFrame
     assert len(rings) == 6 and all(list(t.y) == [first["s_est"]] for t in rings)
     empty = s_est_error_grid_figure(se, gripper="nobody")
     assert "no S_est values" in empty.layout.annotations[0].text
+
+
+def test_mesh_source_outcomes_show_both_readings_of_a_reconstruction() -> None:
+    """A reconstruction's library: its outcomes on the mesh planned on, and the same candidates'
+    outcomes on the GT object, as two bars (the paper's Fig. 4 breakdown, both readings)."""
+    recs = []
+    for stage, mesh, outcomes in [
+        ("library", "gt", ["success", "success", "collision", "collision"]),
+        ("library", "recon_a", ["success", "success", "success", "collision"]),
+        ("library_on_gt", "recon_a", ["success", "collision", "collision", "slipped"]),
+    ]:
+        for g, o in enumerate(outcomes):
+            phase = {"success": "hold", "collision": "approach", "slipped": "lift"}[o]
+            recs.append(_row(stage=stage, mesh_source=mesh, grasp_id=g, outcome=o, phase=phase))
+    table = mesh_source_outcome_table(_frame(recs))
+    got = {(r.executed_on, r.mesh_source): (r.share_success, r.share_collision)
+           for r in table.itertuples()}  # fmt: skip
+    assert got == {
+        ("same mesh", "gt"): (0.5, 0.5),
+        ("same mesh", "recon_a"): (0.75, 0.25),
+        ("gt object", "recon_a"): (0.25, 0.5),
+    }
+    fig = mesh_source_outcome_figure(_frame(recs))
+    assert list(fig.data[0].x) == ["gt", "recon_a", "recon_a (on GT)"]
