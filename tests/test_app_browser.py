@@ -239,15 +239,23 @@ def _go_default(page, data, gripper: str = GRIPPER) -> None:
 
 
 def _dismiss_toasts(page) -> None:
-    for alert in page.get_by_role("alert").all():  # the software-rendering toast
+    """Close the toasts (the software-rendering one) and wait until they are gone."""
+    alerts = page.get_by_role("alert")
+    left = alerts.count()
+    for alert in alerts.all():
+        close = alert.get_by_role("button")
         with contextlib.suppress(Exception):
-            alert.get_by_role("button").first.click(timeout=1000)
+            if close.count():  # (a slow page takes seconds to find it stable)
+                close.first.click(timeout=10_000)
+                left -= 1
+    _wait(lambda: alerts.count() <= left, 10, "the closed toasts to leave the page")
 
 
 def _shoot(page, path: Path) -> Path:
-    """A screenshot of the whole page at ``path`` (look at them: tests write them)."""
+    """A screenshot of the whole page at ``path`` (look at them: tests write them), once
+    the toasts are closed, the charts laid out and the 3D view drawn at the page's size."""
     _dismiss_toasts(page)
-    time.sleep(1.5)
+    _drawn(page)
     page.screenshot(path=str(path))
     return path
 
@@ -265,6 +273,179 @@ def _gripper_position(page):
         "() => { const d = window.__viserMutable.nodePoseData['/gripper_est'];"
         " return d ? Array.from(d.position) : null; }"
     )
+
+
+def _wait(predicate, timeout_s: float = 30.0, what: str = "condition"):
+    """Poll ``predicate`` until it returns a true value (returned) within ``timeout_s``;
+    an AssertionError naming ``what`` otherwise."""
+    end = time.perf_counter() + timeout_s
+    value = predicate()
+    while not value and time.perf_counter() < end:
+        time.sleep(0.1)
+        value = predicate()
+    assert value, f"timed out waiting for {what}; server log tail:\n" + "".join(SERVER_LOG[-15:])
+    return value
+
+
+_RENDERS = """
+    const m = window.__viserMutable;
+    const frame = () => new Promise(res => requestAnimationFrame(res));
+    // three.js calls the scene's onAfterRender at the end of every render of it: count them
+    const renders = () => {
+        const s = m.scene;
+        if (!s.__renders) {
+            const counter = { n: 0 };
+            const prev = s.onAfterRender;
+            s.onAfterRender = function (...a) { counter.n++; return prev.apply(this, a); };
+            s.__renders = counter;
+        }
+        return s.__renders.n;
+    };
+    // the canvas runs on demand: ask for frames until ``n`` more renders have ended
+    const rendered = async (n, end) => {
+        const start = renders();
+        while (renders() < start + n) {
+            if (performance.now() > end) return false;
+            if (m.requestRender) m.requestRender();
+            await frame();
+        }
+        return true;
+    };
+"""
+
+_DRAWN = (
+    """async ([n, timeoutMs]) => {"""
+    + _RENDERS
+    + """
+    const end = performance.now() + timeoutMs;
+    const canvas = m.canvas || document.querySelector("canvas");
+    // the canvas and the camera at the page's size (a viewport change resizes them later)
+    const sized = () => {
+        const ar = canvas.clientWidth / canvas.clientHeight;
+        return canvas.clientWidth > 0 && Math.abs(canvas.width / canvas.height - ar) < 0.01
+            && Math.abs(m.camera.aspect - ar) < 0.01;
+    };
+    // every shown plotly chart drawn at its box's width, and none changed for a few frames
+    let changes = 0;
+    const observer = new MutationObserver(records => {
+        for (const r of records) {
+            const el = r.target.nodeType === 1 ? r.target : r.target.parentElement;
+            if (el && el.closest(".js-plotly-plot")) changes++;
+        }
+    });
+    observer.observe(document.body,
+        { subtree: true, childList: true, attributes: true, characterData: true });
+    const shown = () => Array.from(document.querySelectorAll(".js-plotly-plot"))
+        .filter(gd => gd.offsetParent);
+    const laidOut = () => shown().every(
+        gd => gd._fullLayout && Math.abs(gd._fullLayout.width - gd.clientWidth) <= 2);
+    try {
+        let seen = -1, still = 0;
+        while (shown().length && still < 3) {
+            if (performance.now() > end) return "charts still changing";
+            await frame();
+            if (changes === seen && laidOut()) still++;
+            else { seen = changes; still = 0; }
+        }
+    } finally {
+        observer.disconnect();
+    }
+    while (!sized()) {
+        if (performance.now() > end) return "canvas not at the page's size";
+        await frame();
+    }
+    return (await rendered(n, end)) ? "" : "no render";
+}"""
+)
+
+_CAMERA_AT_REST = (
+    """async ([n, timeoutMs]) => {"""
+    + _RENDERS
+    + """
+    const end = performance.now() + timeoutMs;
+    const pose = () => [...m.camera.position.toArray(), ...m.camera.quaternion.toArray()];
+    let last = pose(), still = 0;
+    while (still < n) {
+        if (!(await rendered(1, end))) return null;
+        const now = pose();
+        still = now.every((v, i) => Math.abs(v - last[i]) < 1e-9) ? still + 1 : 0;
+        last = now;
+    }
+    return m.camera.position.toArray();
+}"""
+)
+
+
+def _drawn(page, renders: int = 2, timeout_s: float = 60.0) -> None:
+    """Wait until what the page shows is drawn: the charts laid out and still, the 3D canvas
+    at the page's size and ``renders`` renders of the scene ended after that (the first
+    render of a mesh compiles its shaders: seconds in software WebGL)."""
+    why = page.evaluate(_DRAWN, [renders, timeout_s * 1000])
+    assert not why, f"the page was not drawn within {timeout_s:g} s: {why}"
+
+
+def _camera_at_rest(page, renders: int = 3, timeout_s: float = 30.0) -> list[float]:
+    """The browser camera's position once it stays put over ``renders`` renders (a
+    placement, a transition or the damping after a drag are applied while rendering)."""
+    pos = page.evaluate(_CAMERA_AT_REST, [renders, timeout_s * 1000])
+    assert pos is not None, f"the camera did not come to rest within {timeout_s:g} s"
+    return pos
+
+
+def _pose(page, name: str):
+    """Position and orientation (wxyz) of scene node ``name`` in the page, None when absent."""
+    return page.evaluate(
+        f"() => {{ const d = window.__viserMutable.nodePoseData[{name!r}];"
+        " return d ? [Array.from(d.position), Array.from(d.wxyz)] : null; }"
+    )
+
+
+def _sync(page, until=None) -> bool:
+    """A round trip through the page's server session: hide and show the GT object (a click
+    dispatched to its checkbox in the View folder, shown or not: the panel stays as it is)
+    and wait until the browser's scene follows each. The session applies a page's changes
+    one at a time under one lock and the server sends its messages in order, so afterwards
+    every earlier change of the page has reached the browser (panels, scene, camera).
+
+    ``until``: a predicate that ends the wait early, as soon as it holds (True; the GT
+    object may be left hidden); False after a whole round trip."""
+    box = _mount_details(page)
+    shown = box.is_checked()
+    for want in (not shown, shown):
+        box.dispatch_event("click")
+        state = _wait(
+            lambda want=want: (
+                "until"
+                if until is not None and until()
+                else _node(page, "/object_gt", "o.visible") is want
+            ),
+            30,
+            f"the GT object {'shown' if want else 'hidden'} (a round trip to the server)",
+        )
+        if state == "until":
+            return True
+    return False
+
+
+def _mount_details(page):
+    """Put the content of the panel's Details tab in the page (a tab's content is mounted
+    when the tab is first shown, and stays) and show the tab shown before; returns the
+    Details tab's "GT object" checkbox."""
+    box = page.get_by_role("checkbox", name="GT object", include_hidden=True)
+    if not box.count():
+        shown = page.get_by_role("tab", selected=True).first.inner_text().strip()
+        _tab(page, "Details")
+        box.wait_for(state="attached", timeout=30_000)
+        _tab(page, shown)
+    return box
+
+
+def _serving(port: int) -> bool:
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+            return True
+    except OSError:
+        return False
 
 
 def test_run_trial_streams_phases_and_matches_direct_call(demo_server, demo_data, browser):
@@ -345,7 +526,8 @@ def test_run_trial_streams_phases_and_matches_direct_call(demo_server, demo_data
         stderr=subprocess.DEVNULL,
     )
     try:
-        time.sleep(0.5)
+        _wait(lambda: http.poll() is not None or _serving(port), 30, "the HTTP server")
+        assert http.poll() is None, "the HTTP server of the export exited"
         replay = browser.new_page()
         replay.goto(f"http://127.0.0.1:{port}/open.html")
         replay.wait_for_function(
@@ -367,13 +549,14 @@ def test_run_trial_streams_phases_and_matches_direct_call(demo_server, demo_data
 def test_screenshot_shows_green_gt_and_red_estimate(demo_server, demo_data, browser, tmp_path):
     page = _open(browser, demo_server)
     _go_default(page, demo_data)
+    _sync(page)  # the selection drawn: the estimate's pose below is the selection's
     _folder(page, "What-if pose error")
+    est = _pose(page, "/object_est")
     _set_number(page, "tx (mm)", 45)
     page.get_by_text("45.0 mm").first.wait_for(timeout=30_000)  # te in the pose errors
-    for alert in page.get_by_role("alert").all():  # the software-rendering toast
-        with contextlib.suppress(Exception):
-            alert.get_by_role("button").first.click(timeout=1000)
-    time.sleep(3)  # shaders, the moved red object
+    _wait(lambda: _pose(page, "/object_est") != est, 30, "the red estimate moved by tx")
+    _dismiss_toasts(page)  # the software-rendering toast
+    _drawn(page)  # the moved red object drawn (its shaders compiled)
     shot = tmp_path / "inspector.png"
     page.locator("canvas").first.screenshot(path=str(shot))
     from PIL import Image
@@ -411,7 +594,10 @@ def test_two_pages_get_independent_trials(demo_server, demo_data, browser):
     b.get_by_role("button", name="Run trial").click()
     assert _wait_outcome(a, 60) == oa
     assert _wait_outcome(b, 60) == ob
-    time.sleep(1.0)
+    # a round trip through each page's session after both trials ended: anything the other
+    # trial sent to a page would have arrived before it
+    _sync(a)
+    _sync(b)
     assert _outcome(a) == oa and _outcome(b) == ob  # neither page saw the other's trial
     a.close()
     b.close()
@@ -462,16 +648,6 @@ def _both_sizes(page, tmp_path: Path, name: str) -> list[Path]:
         out.append(_shoot(page, tmp_path / f"{name}-{w}x{h}.png"))
     print("screenshots:", *out)
     return out
-
-
-def _wait(predicate, timeout_s: float = 30.0, what: str = "condition"):
-    end = time.perf_counter() + timeout_s
-    value = predicate()
-    while not value and time.perf_counter() < end:
-        time.sleep(0.1)
-        value = predicate()
-    assert value, f"timed out waiting for {what}; server log tail:\n" + "".join(SERVER_LOG[-15:])
-    return value
 
 
 def _grasp_info(page) -> str:
@@ -554,11 +730,11 @@ def test_view_toggles_legend_error_line_wireframe_and_camera(
             return off
 
         _wait(orbit_until_the_page_lets_go, what="re-framing off after the user moved")
-        before = page.evaluate(cam)
+        before = _camera_at_rest(page)  # the orbit's damping ended
         _set_number(page, "Grasp", 0)
         page.get_by_text(re.compile(r"grasp \*?\*?0\*?\*? of")).first.wait_for(timeout=30_000)
-        time.sleep(1.0)  # (the absence of a camera move: nothing to wait for)
-        assert np.allclose(page.evaluate(cam), before, atol=1e-6)  # the camera stayed
+        _sync(page)  # everything the selection change sent is in the browser
+        assert np.allclose(_camera_at_rest(page), before, atol=1e-6)  # the camera stayed
         _tab(page, "Details")
         page.get_by_role("button", name="Frame the grasp").click()
         _wait(lambda: not np.allclose(page.evaluate(cam), before, atol=1e-3), what="framing")
@@ -666,6 +842,8 @@ def test_charts_open_expanded_and_answer_without_console_errors(demo_server, bro
     """At both window sizes: the charts panel opens expanded with S_est against each
     pose error (six panels, rho to 2 decimals) from every known row, and the page logs no
     console error."""
+    from graspbench_core.grippers.spec import gripper_facts
+
     for w, h in VIEWPORTS:
         page = browser.new_page()
         page.set_viewport_size({"width": w, "height": h})
@@ -693,11 +871,22 @@ def test_charts_open_expanded_and_answer_without_console_errors(demo_server, bro
             assert worst.count() == 1
             # new figures while plotly still lays out the previous ones (selection changes,
             # rows arriving): the case that made plotly.js throw
-            for k in range(3):
-                _choose(page, "Gripper", ("franka", "robotiq_3f", "robotiq_2f_85")[k])
-                time.sleep(0.3)
+            _mount_details(page)  # its Info folder names the page's gripper
+            for gripper in ("franka", "robotiq_3f", "robotiq_2f_85"):
+                _choose(page, "Gripper", gripper)
+                shown = f"Gripper {gripper_facts(gripper).display_name}:"  # the Info folder
+                _wait(
+                    lambda page=page, shown=shown: page.get_by_text(shown).count(),
+                    30,
+                    f"the page on {gripper}",
+                )
+            _sync(page)  # the last selection's charts sent, or due within 1 s
             _tab(page, "Charts")
-            time.sleep(3)
+            _wait(
+                lambda plots=plots: ", robotiq_2f_85" in " ".join(plots.all_inner_texts()),
+                30,
+                "the charts of the last gripper",
+            )
             _shoot(page, tmp_path / f"charts-{w}x{h}.png")
             assert not errors, errors
         finally:
@@ -755,19 +944,21 @@ def test_a_tab_closing_mid_evaluation_logs_one_info_line(demo_server, demo_data,
 
     page = _open(browser, demo_server)
     start = len(SERVER_LOG)
+    # the grasp list's hint (the Evaluate folder's text says "computed in the background" too)
+    computing = page.get_by_text("are being computed in the background", exact=False)
+    choices = [("Grasp filter", "gt success -> est fail")]  # empty while computing
+    for image in demo_data.images[-6:]:
+        choices.append(("Image", image_label(*image)))
+        choices += [("Gripper", gripper) for gripper in ("wsg_32", "ezgripper", "sawyer")]
     found = False
     try:
-        _choose(page, "Grasp filter", "gt success -> est fail")  # empty while computing
-        # a selection whose outcomes are unknown: the page starts computing them
-        for image in demo_data.images[-6:]:
-            _choose(page, "Image", image_label(*image))
-            for gripper in ("wsg_32", "ezgripper", "sawyer"):
-                _choose(page, "Gripper", gripper)
-                time.sleep(0.5)
-                if page.get_by_text("computed in the background", exact=False).count():
-                    found = True
-                    break
-            if found:
+        # a selection whose outcomes are unknown: the page starts computing them. After each
+        # choice: the page says so, or a round trip shows the page on it without computing
+        # (the next choice starts from a page that computes nothing)
+        for label, option in choices:
+            _choose(page, label, option)
+            if _sync(page, until=computing.count):
+                found = True
                 break
         assert found, "every selection tried was already known"
     finally:
@@ -840,7 +1031,8 @@ def test_the_first_view_shows_the_grasp_at_a_glance(demo_server, browser, tmp_pa
                 assert box["y"] >= 0 and box["y"] + box["height"] <= h, (w, h, box)
             panel = page.get_by_role("tab", name="Grasp").bounding_box()
             assert panel["x"] >= 0.6 * w, f"3D view {panel['x']:.0f} of {w} px wide"
-            time.sleep(1.5)  # the framing's camera move is applied
+            # the framing (sent with the gripper) applied: the camera comes to rest there
+            _camera_at_rest(page)
             for name in ("/object_gt", "/gripper_est"):
                 x, y, z = page.evaluate(_PROJECT, name)
                 assert abs(x) < 1 and abs(y) < 1 and -1 < z < 1, (name, x, y, z)
@@ -902,14 +1094,21 @@ def test_the_demo_charts_fill_from_the_background_results(demo_server, browser, 
         note = page.get_by_text(re.compile(r"demo results: (complete|computing|the background)"))
         note.first.wait_for(timeout=60_000)  # how far along, or done
         page.get_by_text("demo results: complete", exact=False).first.wait_for(timeout=480_000)
-        full = re.compile(r"ρ = -?\d\.\d\d \(n=(\d+)\)")
+        # a panel over >= 3 points: its rho, or why there is none (one side constant: every
+        # instance of the page's gripper with the same S_est)
+        full = re.compile(r"ρ (?:= -?\d\.\d\d \(n=(\d+)\)|undefined \(n=(\d+), one side)")
+        titles: list[str] = []
 
         def six_full_panels() -> bool:
             texts = page.locator(".js-plotly-plot").first.inner_text()
-            ns = [int(n) for n in full.findall(texts)]
+            titles[:] = [t for t in texts.splitlines() if "ρ" in t]
+            ns = [int(a or b) for a, b in full.findall(texts)]
             return len(ns) >= 6 and min(ns) >= 3
 
-        _wait(six_full_panels, 60, "six rho panels over >= 3 points")
+        try:
+            _wait(six_full_panels, 60, "six rho panels over >= 3 points")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}\nthe panels' titles: {titles}") from None
         _shoot(page, tmp_path / "charts-full-1400x900.png")
     finally:
         page.close()

@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from app.model.data import WHAT_IF, InspectorData, decimate_for_display, split_estimator_name
@@ -253,3 +254,45 @@ def test_the_selection_model_reads_the_store_without_a_gui(tmp_path) -> None:
     hint = model.empty_filter_hint(r2, o, computing="step 3 of 4")
     assert "computed in the background (step 3 of 4)" in hint
     assert "no outcomes known yet" in model.empty_filter_hint(r2, type(o)())
+
+
+def test_the_first_view_prefers_the_experiments_grippers() -> None:
+    """A gripper outside the experiment, evaluated by hand on one selection (its charts would
+    hold that one point), does not become the first view even with more failures to show."""
+    from types import SimpleNamespace
+
+    from app.model.first_view import interesting_selection
+
+    def est_rows(gripper: str, outcomes: list[str]) -> pd.DataFrame:
+        return pd.DataFrame(
+            {
+                "stage": "est",
+                "outcome": outcomes,
+                "scene_id": 48,
+                "im_id": 1,
+                "inst": 0,
+                "gripper": gripper,
+                "estimator": "gdrnpp",
+                "mesh_source": "gt",
+                "est_mesh": "gt",
+            }
+        )
+
+    rows = pd.concat(
+        [
+            est_rows("franka", ["success", "collision", "success"]),  # 1 of 3 fails
+            est_rows("robotiq_3f", ["slipped", "collision", "no_contact", "success"]),  # 3 of 4
+        ]
+    )
+    data = SimpleNamespace(
+        images=[(48, 1)],
+        estimators=["gdrnpp"],
+        conditions=lambda estimator: ["gt->gt"],
+        experiment=SimpleNamespace(grippers=("franka", "robotiq_2f_85")),
+    )
+    found = interesting_selection(data, rows)  # type: ignore[arg-type]
+    assert found is not None and found.selection.gripper == "franka"
+    assert (found.n_gt_success, found.n_est_fail) == (3, 1)
+    data.experiment = None  # no experiment: every gripper alike, the most failures first
+    found = interesting_selection(data, rows)  # type: ignore[arg-type]
+    assert found is not None and found.selection.gripper == "robotiq_3f"

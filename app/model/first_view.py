@@ -69,8 +69,10 @@ class FirstView:
 
 def interesting_selection(data: InspectorData, rows: pd.DataFrame | None) -> FirstView | None:
     """The known (instance, gripper, estimator, condition) with the most grasps that hold at the
-    GT pose and fail at the estimate, preferring ones where some still hold (the contrast is
-    what the user came to see) and ``gt->gt``; None when no known one shows the effect."""
+    GT pose and fail at the estimate, preferring the experiment's grippers (its store or
+    background run covers them: the charts beside are full, where another gripper has only the
+    few selections evaluated by hand), ones where some still hold (the contrast is what the user
+    came to see) and ``gt->gt``; None when no known one shows the effect."""
     if rows is None or not len(rows):
         return None
     need = {"stage", "outcome", "scene_id", "im_id", "inst", "gripper", "estimator"}
@@ -81,6 +83,7 @@ def interesting_selection(data: InspectorData, rows: pd.DataFrame | None) -> Fir
         return None
     keys = ["scene_id", "im_id", "inst", "gripper", "estimator", "mesh_source", "est_mesh"]
     images = set(data.images)
+    ours = set(data.experiment.grippers) if data.experiment is not None else None
     best: tuple[tuple[float, ...], FirstView] | None = None
     for key, part in est.groupby(keys, sort=True, observed=True):
         sid, im, inst, gripper, estimator, plan, est_mesh = key
@@ -94,7 +97,14 @@ def interesting_selection(data: InspectorData, rows: pd.DataFrame | None) -> Fir
             str(estimator)
         ):
             continue
-        score = (float(fails < n), float(condition == "gt->gt"), float(fails), -float(n))
+        experiment_gripper = ours is None or str(gripper) in ours
+        score = (
+            float(experiment_gripper),
+            float(fails < n),
+            float(condition == "gt->gt"),
+            float(fails),
+            -float(n),
+        )
         view = FirstView(
             selection=Selection(
                 image=(int(sid), int(im)),
