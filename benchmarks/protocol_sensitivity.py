@@ -12,6 +12,9 @@ held_still          ``[trial] success_rule = "held_still"`` success = still held
 opening_full        ``[trial] opening = "full"``            open to the grasp width + 1 cm
 ycb_mass            ``[trial] object_mass = "ycb"``         uniform 0.2 kg
 missing_skip        ``[evaluation] missing = "skip"``       a missed instance counts as S_est 0
+published_code      ``[trial] protocol = "published_code"`` the paper's trial (approach, 2
+                                                            fingers, 0.15 m lift, 0.5 s hold)
+published_sweep     ... and ``opening = "published_sweep"`` ... (what its headless sweep opens)
 ==================  ======================================  ===================================
 
 ``missing_skip`` is read from the default store (skip only leaves out the tasks of missed
@@ -50,6 +53,14 @@ VARIANTS: dict[str, tuple[str, str]] = {
     "opening_full": ('[trial]\nopening = "full"\n', "jaws fully open before the approach"),
     "ycb_mass": ('[trial]\nobject_mass = "ycb"\n', "measured YCB masses"),
     "missing_skip": ('[evaluation]\nmissing = "skip"\n', "missed instances left out"),
+    "published_code": (
+        '[trial]\nprotocol = "published_code"\n',
+        "the published code's trial and settings (spawn at the grasp, 1 finger, 0.1 m lift)",
+    ),
+    "published_sweep": (
+        '[trial]\nprotocol = "published_code"\nopening = "published_sweep"\n',
+        "... opening 0.8 of the range, as its headless sweep does",
+    ),
 }
 DERIVED = {"missing_skip"}
 """Variants computed from the default store's rows instead of simulated."""

@@ -10,6 +10,7 @@ run.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import trimesh
@@ -37,10 +38,12 @@ def write_slice_config(
     estimators: tuple[tuple[str, str], ...] = REAL_ESTIMATORS,
     sampling_extra: str = "",
     extra: str = "",
+    conditions: tuple[str, ...] = ("gt->gt",),
 ) -> Path:
     """Write an experiment config to ``path`` and return it.
 
-    ``estimators`` are (name, result file) pairs, every one planned on the GT mesh;
+    ``estimators`` are (name, result file) pairs, every one planned on the GT mesh (none and no
+    ``conditions``: a library-only run);
     ``sampling_extra`` holds more ``[sampling]`` keys (TOML lines), ``extra`` more tables.
     """
     ycbv = DATA / "ycbv"
@@ -54,7 +57,7 @@ def write_slice_config(
 objects = {objects}
 grippers = {grippers}
 gripper_assets = "{DATA / "grippers" / "burg_toolkit"}"
-conditions = ["gt->gt"]
+conditions = {json.dumps(list(conditions))}
 
 [dataset]
 root = "{ycbv}"

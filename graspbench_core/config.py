@@ -653,14 +653,14 @@ def load_config(path: str | Path) -> ExperimentConfig:
 def _check_trial_settings(overrides: list[tuple[str, TrialValue]], ld: _Loader) -> None:
     """Build the trial settings once, so a bad value fails here naming its key, not in a task."""
     try:
-        from .trial_settings import TrialSettings
+        from .trial_settings import trial_settings_from
     except Exception as exc:  # a broken trial module must not hide config errors
         log.debug("trial settings not checked: %s", exc)
         return
     # the file's values, of any type: TrialSettings checks each one, naming its field
     kwargs: dict[str, Any] = dict(overrides)
     try:
-        TrialSettings(**kwargs)
+        trial_settings_from(kwargs)
     except ValueError as exc:
         msg = str(exc)
         field = msg.split(":", 1)[0].removeprefix("TrialSettings.")

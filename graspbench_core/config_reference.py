@@ -150,8 +150,16 @@ TRIAL_SETTING_DOCS: dict[str, tuple[str, str]] = {
     "opening": (
         "",
         "How far the jaws open before the approach: `grasp_width` (the grasp width plus "
-        "`open_margin_m`, PROTOCOL.md) or `full` (the gripper's whole range, as the paper's code "
-        "does).",
+        "`open_margin_m`, PROTOCOL.md), `full` (the gripper's whole range, as the published "
+        "code's benchmark stage does) or `published_code` (1.1 x the grasp width, clamped to "
+        "10-100 % of the range, as its grasp-library stage's code says) or `published_sweep` "
+        "(0.8 of the range: what its headless sweep does, where the width does not reach the "
+        "trial).",
+    ),
+    "contact_fingers": (
+        "",
+        "Fingers that must touch the object for contact after closing and for a held object at "
+        "the end (PROTOCOL.md: 2; the published code's grasp-library stage: 1).",
     ),
     "success_rule": (
         "",
@@ -219,9 +227,15 @@ TRIAL_SETTING_DOCS: dict[str, tuple[str, str]] = {
     ),
     "protocol": (
         "",
-        "`fast` (the world of an object and gripper is built once and restored; early stops) "
-        "or `reference` (the paper's code: a fresh world per trial, every phase at its full "
-        "length).",
+        "`fast` (the world of an object and gripper is built once and restored; early stops), "
+        "`reference` (a fresh world per trial, every phase at its full length) or "
+        "`published_code` (the published code's trial: spawned at the grasp pose without an "
+        "approach, the collision judged after the first settle, contact after closing, after "
+        "the gravity settle and at the end). `published_code` also changes the defaults of "
+        "the other `[trial]` keys to that code's: `approach_distance_m = 0`, `opening = "
+        '"published_code"`, `contact_fingers = 1`, `penetration_depth_m = 0.001`, '
+        "`lift_height_m = 0.1` in 0.633 s, `hold_time_s = 0.05`, `object_mass_kg = 0.1`; keys "
+        "given in the file still override them.",
     ),
     "early_lift_end": (
         "",
@@ -231,7 +245,8 @@ TRIAL_SETTING_DOCS: dict[str, tuple[str, str]] = {
     "contact_distance_m": ("m", "Closer than this counts as touching."),
     "penetration_depth_m": (
         "m",
-        "A gripper-object penetration deeper than this on the approach is a `collision`.",
+        "A gripper-object penetration deeper than this on the approach (the published code's "
+        "protocol: after the first settle) is a `collision`.",
     ),
     "far_from_object_m": (
         "m",
@@ -372,7 +387,8 @@ def _trial_type(settings_cls: type, name: str, default: object, hint: object) ->
         return "boolean"
     if isinstance(default, int):
         low = 0 if accepts(0) else 1
-        return f"integer {low} .. {MAX_INT32:,}"
+        high = next((h for h in (2, 3, 10, 100) if not accepts(h + 1)), MAX_INT32)
+        return f"integer {low} .. {high:,}"
     if isinstance(default, float):
         bounded = {"time_step_s": (tol.min_time_step_s, tol.max_time_step_s)}
         if name in bounded:

@@ -118,11 +118,11 @@ class StoreSettings:
         """The :class:`TrialSettings` of a trial on ``obj_id`` in this store (``extra``
         overrides on top, e.g. ``early_lift_end=False``); keys this version does not know are
         left out (:meth:`unknown_trial_keys` names them)."""
-        from .trial_settings import TrialSettings
+        from .trial_settings import TrialSettings, trial_settings_from
 
         known = {f.name for f in dataclasses.fields(TrialSettings)}
         kept = {k: v for k, v in self.trial_overrides(obj_id).items() if k in known}
-        return TrialSettings(**{**kept, **extra})  # type: ignore[arg-type]
+        return trial_settings_from({**kept, **extra})
 
     def differences(
         self, other: StoreSettings, *, mine: str = "this", theirs: str = "other"

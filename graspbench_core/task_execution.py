@@ -67,11 +67,9 @@ def _gripper(name: str, grippers_dir: str | None):
 
 
 def _settings(overrides: tuple[tuple[str, Any], ...]):
-    from dataclasses import replace
+    from .trial_settings import trial_settings_from
 
-    from .trial_settings import TrialSettings
-
-    return replace(TrialSettings(), **dict(overrides))
+    return trial_settings_from(dict(overrides))
 
 
 @functools.lru_cache(maxsize=16)

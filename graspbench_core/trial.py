@@ -92,7 +92,12 @@ from .transforms import (
     quat_xyzw_to_rows,
 )
 from .trial_recording import TrialFrame, TrialRecording
-from .trial_settings import TrialSettings
+from .trial_settings import (
+    PUBLISHED_OPEN_FACTOR,
+    PUBLISHED_OPEN_MIN_FRACTION,
+    PUBLISHED_SWEEP_OPEN_FRACTION,
+    TrialSettings,
+)
 from .vocabulary import Phase, TrialOutcomeName
 
 __all__ = ["TrialResult", "error_result", "run_trial"]
@@ -324,7 +329,7 @@ class _Run:
         ``success_rule="held_still"``) it moved or turned in the hand beyond the limits."""
         n = len(self.touching())
         self.n_fingers = n
-        if n < 2:
+        if n < self.s.contact_fingers:
             moved = self._moved()
             return f"object dropped during the {self.phase}: {_fingers(n)} touch it; {moved}"
         return self._beyond_held_still()
@@ -345,7 +350,7 @@ class _Run:
         # wider one (dearer: more link-hull pairs in reach) only runs when they do not
         n = len(self.touching())
         self.n_fingers = n
-        if n >= 2:
+        if n >= self.s.contact_fingers:
             return self._beyond_held_still()
         near = pb.getClosestPoints(
             self.g.body, self.w.object, self.s.dropped_clearance_m, physicsClientId=self.c
@@ -427,17 +432,33 @@ class _Run:
         )
 
     # ---- phases --------------------------------------------------------------------------
-    def run(self, T_w2o: NDArray, T_w2g: NDArray, width_m: float) -> None:
-        s, g, w = self.s, self.g, self.w
-        spec = g.spec
-        # spawn
+    def open_width(self, width_m: float) -> float:
+        """How far the jaws open before the approach (m), by ``settings.opening``."""
+        full = self.g.spec.model_max_width_m
+        if self.s.opening == "full":
+            return full
+        if self.s.opening == "published_sweep":
+            return PUBLISHED_SWEEP_OPEN_FRACTION * full
+        if self.s.opening == "published_code":
+            want = PUBLISHED_OPEN_FACTOR * width_m
+            return float(np.clip(want, PUBLISHED_OPEN_MIN_FRACTION * full, full))
+        return float(np.clip(width_m + self.s.open_margin_m, 0.0, full))
+
+    def spawn(self, T_w2o: NDArray, width_m: float) -> None:
+        """The object at ``T_w2o`` (gravity off), the jaws open (:meth:`open_width`)."""
+        w, g = self.w, self.g
         w.reset()
         w.set_object_pose(T_w2o)
         self.pose_w2o_spawn = pb.getBasePositionAndOrientation(w.object, physicsClientId=self.c)
-        want = spec.model_max_width_m if s.opening == "full" else width_m + s.open_margin_m
-        open_w = float(np.clip(want, 0.0, spec.model_max_width_m))
-        q_open = g.reset_width(open_w)
-        g.hold_driver(q_open)
+        g.hold_driver(g.reset_width(self.open_width(width_m)))
+
+    def run(self, T_w2o: NDArray, T_w2g: NDArray, width_m: float) -> None:
+        if self.s.protocol == "published_code":
+            self.run_published_code(T_w2o, T_w2g, width_m)
+            return
+        s, g = self.s, self.g
+        spec = g.spec
+        self.spawn(T_w2o, width_m)
         T_pre = _translate_along(T_w2g, 2, -s.approach_distance_m)
         g.set_tcp_pose(T_pre)
         g.move_mount(T_pre, max_force_n=MOUNT_FORCE_N)
@@ -455,14 +476,7 @@ class _Run:
                 raise self.collision(depth, link, where)
         near = self.near_points()
         if not near:
-            # the estimate is so far off that the fingers close on nothing (no simulation needed:
-            # gravity is off, nothing can bring the object into the hand)
-            tcp_m = float(np.linalg.norm(T_w2g[:3, 3] - T_w2o[:3, 3]))
-            raise _TrialEnd(
-                "no_contact",
-                f"the gripper at the target is {tcp_m:.2f} m from the object (no part of it "
-                f"within {s.far_from_object_m:g} m): the fingers close on nothing",
-            )
+            raise self.closes_on_nothing(T_w2o, T_w2g)
         g.set_tcp_pose(T_w2g)
         g.move_mount(T_w2g, max_force_n=MOUNT_FORCE_N)
         touching = min(p[8] for p in near) <= s.contact_distance_m
@@ -499,12 +513,12 @@ class _Run:
                     closed_at_rest = rested
                     break
         self.n_fingers = len(self.touching())
-        if self.n_fingers < 2:
+        if self.n_fingers < s.contact_fingers:
             raise self.no_contact()
         if not closed_at_rest:  # fast: an object already resting in the hand needs no settle
             self._settle(s.settle_after_close_s)
         self.n_fingers = len(self.touching())
-        if self.n_fingers < 2:
+        if self.n_fingers < s.contact_fingers:
             raise self.no_contact()
         self.pose_g2o_closed = self._pose_g2o()
         # lift
@@ -541,6 +555,75 @@ class _Run:
         if why:
             raise _TrialEnd("slipped", why)
         raise _TrialEnd("success", self.held("held through the lift and the hold"))
+
+    def closes_on_nothing(self, T_w2o: NDArray, T_w2g: NDArray) -> _TrialEnd:
+        """``no_contact`` of a gripper with no part within ``far_from_object_m`` of the object
+        at the target: the estimate is so far off that the fingers close on nothing (no
+        simulation needed: gravity is off, nothing can bring the object into the hand)."""
+        tcp_m = float(np.linalg.norm(T_w2g[:3, 3] - T_w2o[:3, 3]))
+        return _TrialEnd(
+            "no_contact",
+            f"the gripper at the target is {tcp_m:.2f} m from the object (no part of it "
+            f"within {self.s.far_from_object_m:g} m): the fingers close on nothing",
+        )
+
+    def run_published_code(self, T_w2o: NDArray, T_w2g: NDArray, width_m: float) -> None:
+        """The published code's trial (``perceptpick/sim/controller.py``,
+        ``execute_grasp_with_gravity_control``), each phase for its full duration:
+
+        1. spawn: the gripper placed at the grasp pose itself, jaws open; no approach;
+        2. ``settle_before_close_s`` without gravity, then the collision check: deeper than
+           ``penetration_depth_m`` -> ``collision`` (a gripper inside the object has been
+           pushing it for that long: less than the initial depth may be left);
+        3. the close for ``close_time_s``, ``settle_after_close_s``; fewer than
+           ``contact_fingers`` touching -> ``no_contact``;
+        4. gravity on, ``gravity_settle_s``; fewer than ``contact_fingers`` -> ``slipped``;
+        5. the lift (``lift_height_m``) and ``hold_time_s``; fewer than ``contact_fingers``
+           -> ``slipped``, else ``success`` (with ``success_rule="held_still"`` also the
+           in-hand motion limits).
+        """
+        s, g = self.s, self.g
+        self.spawn(T_w2o, width_m)
+        g.set_tcp_pose(T_w2g)
+        g.move_mount(T_w2g, max_force_n=MOUNT_FORCE_N)
+        if self.record:
+            self._sample()
+        self.set_phase("approach")  # none: the settle at the grasp pose, then the check
+        if not self.near_points():
+            raise self.closes_on_nothing(T_w2o, T_w2g)
+        for _ in range(s.steps(s.settle_before_close_s)):
+            self.step()
+        depth, link = self.deepest_penetration()
+        if depth > s.penetration_depth_m:
+            raise self.collision(depth, link, f"after {s.settle_before_close_s:g} s at the target")
+        self.set_phase("close")
+        g.drive_close()
+        for _ in range(s.steps(s.close_time_s)):
+            self.step()
+        self._settle(s.settle_after_close_s)
+        self.n_fingers = len(self.touching())
+        if self.n_fingers < s.contact_fingers:
+            raise self.no_contact()
+        self.pose_g2o_closed = self._pose_g2o()
+        self.set_phase("lift")
+        pb.setGravity(0, 0, s.gravity_m_s2, physicsClientId=self.c)
+        self._settle(s.gravity_settle_s)
+        why = self.lost()
+        if why:
+            raise _TrialEnd("slipped", why.replace("during the lift", "in the gravity settle"))
+        n_lift = max(1, s.steps(s.lift_height_m / s.lift_speed_m_s))
+        for i in range(1, n_lift + 1):
+            u = i / n_lift
+            T = T_w2g.copy()
+            T[2, 3] += s.lift_height_m * (3 * u * u - 2 * u * u * u)
+            g.move_mount(T, max_force_n=MOUNT_FORCE_N)
+            self.step()
+        self.set_phase("hold")
+        self._settle(s.hold_time_s)
+        why = self.lost()
+        if why:
+            raise _TrialEnd("slipped", why)
+        raise _TrialEnd("success", self.held("held through the lift"))
 
     def _maybe_lost(self, i: int) -> None:
         if self.fast and i % self.s.lost_check_every_steps == 0:
@@ -647,7 +730,7 @@ def run_trial(
         return error_result(
             f"bad input: {exc}", protocol=settings.protocol, wall_time_s=time.perf_counter() - t0
         )
-    own_world = settings.protocol == "reference"
+    own_world = settings.protocol != "fast"  # as the reference and the published code do
     if own_world:
         world = PhysicsWorld(mesh, gripper, settings.physics, name=mesh_name(mesh))
     elif world is None:

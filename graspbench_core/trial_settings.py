@@ -6,18 +6,42 @@ Defaults follow PROTOCOL.md ("One trial") and the paper's code; the physics defa
 seconds, ``_m`` metres, ``_deg`` degrees, ``_kg``, ``_n`` newtons). :func:`run_trial
 <graspbench_core.trial.run_trial>` runs a trial with them; the experiment file's ``[trial]`` table
 overrides them by name.
+
+:func:`trial_settings_from` builds the settings an experiment file's ``[trial]`` table names:
+``protocol = "published_code"`` starts from :func:`published_code_settings` (the published
+code's trial: its settle times, lift, contact rule and object) and the table's other keys
+override those.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Literal
 
 from .physics_world import PhysicsParams
 from .tolerances import tol
 
-__all__ = ["TrialSettings", "reference_settings"]
+__all__ = [
+    "PUBLISHED_OPEN_FACTOR",
+    "PUBLISHED_OPEN_MIN_FRACTION",
+    "PUBLISHED_SWEEP_OPEN_FRACTION",
+    "TrialSettings",
+    "published_code_settings",
+    "reference_settings",
+    "trial_settings_from",
+]
+
+PUBLISHED_OPEN_FACTOR = 1.1
+"""``opening="published_code"``: the jaws open to this multiple of the grasp width..."""
+PUBLISHED_OPEN_MIN_FRACTION = 0.1
+"""... clamped to this fraction .. 1 of the gripper's maximum opening (the published code's
+``min(1.0, max(0.1, 1.1 * width / max_width))``)."""
+PUBLISHED_SWEEP_OPEN_FRACTION = 0.8
+"""``opening="published_sweep"``: the fraction of the maximum opening the published code's
+headless grasp sweep opens to (its parallel path rebuilds each grasp from its pose alone, so the
+width is lost and ``SimulationConfig.gripper_opening_width = 0.8`` applies)."""
 
 
 @dataclass(frozen=True)
@@ -41,9 +65,16 @@ class TrialSettings:
     """Spacing of the kinematic collision checks along the approach."""
     open_margin_m: float = 0.01
     """The jaws open to the grasp width plus this margin (clamped to the gripper's range)."""
-    opening: Literal["grasp_width", "full"] = "grasp_width"
+    opening: Literal["grasp_width", "full", "published_code", "published_sweep"] = "grasp_width"
     """How far the jaws open before the approach: ``grasp_width`` (PROTOCOL.md: the grasp width
-    plus ``open_margin_m``) or ``full`` (the gripper's whole range, as the paper's code does)."""
+    plus ``open_margin_m``), ``full`` (the gripper's whole range, as the published code's
+    benchmark stage does) or ``published_code`` (:data:`PUBLISHED_OPEN_FACTOR` x the grasp width,
+    clamped to :data:`PUBLISHED_OPEN_MIN_FRACTION` .. 1 of the whole range, as its grasp-library
+    stage's code says) or ``published_sweep`` (:data:`PUBLISHED_SWEEP_OPEN_FRACTION` of the
+    range, what its headless sweep does: the width does not reach the trial there)."""
+    contact_fingers: int = 2
+    """Fingers that must touch the object for contact after closing and for a held object at the
+    end (PROTOCOL.md: two; the published code's grasp-library stage: one touching link)."""
     success_rule: Literal["lifted", "held_still"] = "lifted"
     """``lifted`` (the paper: the object is still held by two fingers after the lift and the
     hold, however much it turned or shifted in the hand; the motion is recorded) or
@@ -75,8 +106,12 @@ class TrialSettings:
     :attr:`~graspbench_core.tolerances.Tolerances.dropped_clearance_m`."""
     record_rate_hz: float = 60.0
     """Sampling rate of recordings (every phase change and the end add one sample each)."""
-    protocol: Literal["fast", "reference"] = "fast"
-    """``fast`` (the early stops of the module docstring) or ``reference`` (fixed durations)."""
+    protocol: Literal["fast", "reference", "published_code"] = "fast"
+    """``fast`` (the early stops of :mod:`~graspbench_core.trial`), ``reference`` (fixed
+    durations) or ``published_code`` (the published code's trial: spawned at the grasp pose, no
+    approach, the collision judged after the first settle, contact checked after closing, after
+    the gravity settle and at the end; fixed durations). Set in an experiment file, it also
+    brings that code's settings (:func:`published_code_settings`)."""
     early_lift_end: bool = True
     """Fast protocol: end the lift and the hold as soon as the object rests in the hand (a
     success is then decided a millimetre or two into the lift). ``False`` keeps the fast close
@@ -158,10 +193,15 @@ class TrialSettings:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"TrialSettings.{name}: expected a number >= 0, got {v!r}")
-        for name in ("solver_iterations", "lost_check_every_steps"):
+        for name in ("solver_iterations", "lost_check_every_steps", "contact_fingers"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"TrialSettings.{name}: expected an integer >= 1, got {v!r}")
+        if self.contact_fingers > 2:
+            raise ValueError(
+                "TrialSettings.contact_fingers: expected 1 or 2 (every gripper has at least two "
+                f"fingers; more would fail every two-finger grasp), got {self.contact_fingers!r}"
+            )
         if not (math.isfinite(self.gravity_m_s2) and self.gravity_m_s2 < 0):
             raise ValueError(
                 "TrialSettings.gravity_m_s2: expected a negative number (gravity along -z, "
@@ -184,8 +224,8 @@ class TrialSettings:
                 f"TrialSettings.object_friction: expected >= 0, got {self.object_friction!r}"
             )
         for name, allowed in (
-            ("protocol", ("fast", "reference")),
-            ("opening", ("grasp_width", "full")),
+            ("protocol", ("fast", "reference", "published_code")),
+            ("opening", ("grasp_width", "full", "published_code", "published_sweep")),
             ("success_rule", ("lifted", "held_still")),
             ("near_query", ("staged", "single")),
             ("early_drop", ("clear_of_gripper", "fewer_than_two_fingers")),
@@ -226,3 +266,67 @@ class TrialSettings:
 def reference_settings(settings: TrialSettings | None = None) -> TrialSettings:
     """The same settings with the full-length reference protocol."""
     return replace(settings or TrialSettings(), protocol="reference")
+
+
+PUBLISHED_LIFT_TIME_S = 0.19 / 0.3
+"""The published code's 0.1 m lift: a trapezoidal profile at 0.3 m/s with 1 m/s^2, which takes
+(0.1 + 0.3^2 / 1) / 0.3 s."""
+
+
+def published_code_settings() -> TrialSettings:
+    """The trial of the published code's grasp-library stage (``VarunBurde/perceptpick``,
+    ``perceptpick/sim/controller.py``, ``execute_grasp_with_gravity_control`` with
+    ``perceptpick/configs.py``'s ``SimulationConfig``), which its gripper ranking is built on.
+
+    Point by point (the published code -> the setting):
+
+    - the gripper is spawned at the grasp pose, no approach -> ``protocol="published_code"``,
+      ``approach_distance_m=0``;
+    - the jaws open to ``min(1, max(0.1, 1.1 * width / max_width))`` of their range ->
+      ``opening="published_code"`` (applied to the opening width; the published code applies the
+      fraction to the driver joint, the same for a prismatic gripper);
+    - 0.1 s settle without gravity, then the collision check (closest points deeper than 1 mm)
+      -> ``settle_before_close_s=0.1``, ``penetration_depth_m=0.001``;
+    - the close, 2 s under velocity control, then 0.2 s -> ``close_time_s=2``,
+      ``settle_after_close_s=0.2``;
+    - contact: one finger (any of its links) touching -> ``contact_fingers=1``;
+    - gravity on, 0.3 s settle -> ``gravity_settle_s=0.3``;
+    - lift 0.1 m (trapezoidal, 0.633 s planned) and no hold beyond the last waypoint (1/20 s)
+      -> ``lift_height_m=0.1``, ``lift_speed_m_s`` = 0.1 m / 0.633 s, ``hold_time_s=0.05``;
+    - the object: 0.1 kg, lateral friction 0.5 -> ``object_mass_kg=0.1``, ``object_friction=0.5``;
+    - 1/240 s steps, 100 solver iterations (the defaults already).
+
+    Its headless sweep (the default run that ranks the grippers) loses the width on the way to
+    the trial and opens to 0.8 of the range instead: ``opening="published_sweep"`` on top of
+    these. Kept as graspbench does it: the lift's smoothstep profile (same height and duration), the
+    contact test (within ``contact_distance_m`` instead of the last step's contact points), the
+    gripper links' friction, the gripper models. Its benchmark stage differs again (jaws fully
+    open, two fingers, a 0.3 m lift): ``opening="full"``, ``contact_fingers=2``,
+    ``lift_height_m=0.3`` on top of these.
+    """
+    return TrialSettings(
+        protocol="published_code",
+        approach_distance_m=0.0,
+        opening="published_code",
+        settle_before_close_s=0.1,
+        penetration_depth_m=0.001,
+        close_time_s=2.0,
+        settle_after_close_s=0.2,
+        contact_fingers=1,
+        gravity_settle_s=0.3,
+        lift_height_m=0.1,
+        lift_speed_m_s=0.1 / PUBLISHED_LIFT_TIME_S,
+        hold_time_s=0.05,
+        object_mass_kg=0.1,
+        object_friction=0.5,
+    )
+
+
+def trial_settings_from(overrides: Mapping[str, object]) -> TrialSettings:
+    """The settings an experiment file's ``[trial]`` table names: the defaults (or, with
+    ``protocol = "published_code"``, :func:`published_code_settings`) with ``overrides`` on top.
+    A bad value raises ``ValueError`` naming its field; an unknown name ``TypeError``."""
+    base = published_code_settings() if overrides.get("protocol") == "published_code" else None
+    if base is None:
+        return TrialSettings(**overrides)  # type: ignore[arg-type]
+    return replace(base, **overrides)  # type: ignore[arg-type]

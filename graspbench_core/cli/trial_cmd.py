@@ -40,9 +40,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--protocol",
-        choices=("fast", "reference"),
+        choices=("fast", "reference", "published_code"),
         default="fast",
-        help="fast (default) or the full-length reference protocol",
+        help="fast (default), the full-length reference protocol, or the published code's "
+        "trial with its settings",
     )
     p.add_argument("--record", type=Path, default=None, help="write the recording (.json)")
     p.add_argument(
@@ -210,7 +211,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the trial and print its outcome, phase, steps and time."""
     # heavy imports (pybullet, trimesh) here, so `graspbench --help` starts fast
     from ..trial import run_trial
-    from ..trial_settings import TrialSettings
+    from ..trial_settings import trial_settings_from
 
     inputs = {"--mesh": args.mesh, "--grasps": args.grasps}
     if args.record is not None:  # before the trial: a bad destination must not waste it
@@ -225,7 +226,7 @@ def run(args: argparse.Namespace) -> int:
     T_w2o_gt = np.eye(4)
     T_w2o_est = T_w2o_gt @ E
     T_w2g = T_w2o_est @ grasps.T_o2g[args.grasp_id]
-    settings = TrialSettings(protocol=args.protocol)
+    settings = trial_settings_from({"protocol": args.protocol})
     result = run_trial(
         spec,
         mesh,
