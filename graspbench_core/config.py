@@ -15,6 +15,9 @@ given relative to the dataset root, which is tried second)::
     gt = "models"                            # holds obj_0000NN.ply and models_info.json
     instant_ngp = "recon/instant_ngp"        # a reconstruction method -> its folder
 
+    [published_assets]                       # optional: the paper's release, read in its layout
+    root = "assets/ycbv"                     # <Method>/meshes/*.obj (m), pose_estimates/*.csv
+
     [[estimators]]                           # one table per pose estimator
     name = "gdrnpp"
     mesh = "gt"                              # the mesh source it estimated poses against
@@ -399,6 +402,7 @@ _TOP = (
     "conditions",
     "dataset",
     "mesh_sources",
+    "published_assets",
     "estimators",
     "sampling",
     "evaluation",
@@ -521,6 +525,8 @@ def load_config(path: str | Path) -> ExperimentConfig:
         if name == "gt" and not (folder / "models_info.json").is_file():
             raise ld.error(key, f"{folder} has no models_info.json (diameters, symmetries)")
         mesh_sources.append(MeshSource(name=name, folder=folder))
+    published = _published_assets(data, ld, objects, [m.name for m in mesh_sources])
+    mesh_sources += [MeshSource(name=n, folder=f) for n, f in published[0]]
     source_names = [m.name for m in mesh_sources]
 
     raw_est = data.get("estimators", [])
@@ -541,15 +547,16 @@ def load_config(path: str | Path) -> ExperimentConfig:
         results = ld.resolve(ld.string(est, f"{key}.results"))
         if not results.is_file():
             raise ld.error(f"{key}.results", f"results file {results} does not exist")
-        with open(results, encoding="utf-8", errors="replace") as fh:
-            header = tuple(c.strip() for c in fh.readline().strip().split(","))
-        if header[: len(_RESULTS_HEADER)] != _RESULTS_HEADER:
-            raise ld.error(
-                f"{key}.results",
-                f"{results}:1: header {','.join(header)!r} is not a BOP results CSV header "
-                f"({','.join(_RESULTS_HEADER)})",
-            )
+        _check_results_header(results, ld, f"{key}.results")
         estimators.append(EstimatorSpec(name=name, mesh=mesh, results=results))
+    for est in published[1]:
+        if est.name in [e.name for e in estimators]:
+            raise ld.error(
+                "published_assets",
+                f"estimator {est.name!r} ({est.results}) is also in [[estimators]]",
+            )
+        _check_results_header(est.results, ld, "published_assets")
+        estimators.append(est)
 
     raw_cond, ckey = top_or_dataset("conditions")
     if not isinstance(raw_cond, list):  # [] = build the grasp libraries only (S_gen)
@@ -648,6 +655,57 @@ def load_config(path: str | Path) -> ExperimentConfig:
         object_mass=object_mass,
         evaluation_gripper=evaluation_gripper,
     )
+
+
+def _published_assets(
+    data: Mapping[str, Any], ld: _Loader, objects: tuple[int, ...], taken: list[str]
+) -> tuple[list[tuple[str, Path]], list[EstimatorSpec]]:
+    """``[published_assets]``: the release's reconstruction methods as (name, mm folder) mesh
+    sources and its CSVs as estimators (:mod:`graspbench_core.published_assets`)."""
+    if "published_assets" not in data:
+        return [], []
+    from .published_assets import millimetre_meshes, read_published_assets
+
+    table = ld.table(data, "published_assets")
+    ld.check_keys(table, "published_assets", ("root", "methods", "estimators"))
+    root = ld.resolve(ld.string(table, "published_assets.root"))
+    lists: dict[str, list[str] | None] = {}
+    for key in ("methods", "estimators"):
+        v = table.get(key)
+        if v is not None and (not isinstance(v, list) or not all(isinstance(x, str) for x in v)):
+            raise ld.error(f"published_assets.{key}", f"expected a list of names, got {v!r}")
+        lists[key] = v
+    try:
+        assets = read_published_assets(
+            root, objects, methods=lists["methods"], estimators=lists["estimators"]
+        )
+    except ValueError as exc:
+        raise ld.error("published_assets.root", str(exc)) from exc
+    sources = []
+    for method, folder in assets.methods.items():
+        if method in taken:
+            raise ld.error("published_assets", f"method {method!r} is also a key of [mesh_sources]")
+        if not _NAME_RE.match(method):
+            raise ld.error(
+                "published_assets", f"{folder}: method names may use letters, digits, _ + -"
+            )
+        try:
+            sources.append((method, millimetre_meshes(method, folder, objects)))
+        except ValueError as exc:  # a mesh that cannot be read or simulated
+            raise ld.error("published_assets.root", str(exc)) from exc
+    ests = [EstimatorSpec(name=e.name, mesh=e.mesh, results=e.results) for e in assets.estimators]
+    return sources, ests
+
+
+def _check_results_header(results: Path, ld: _Loader, key: str) -> None:
+    with open(results, encoding="utf-8", errors="replace") as fh:
+        header = tuple(c.strip() for c in fh.readline().strip().split(","))
+    if header[: len(_RESULTS_HEADER)] != _RESULTS_HEADER:
+        raise ld.error(
+            key,
+            f"{results}:1: header {','.join(header)!r} is not a BOP results CSV header "
+            f"({','.join(_RESULTS_HEADER)})",
+        )
 
 
 def _check_trial_settings(overrides: list[tuple[str, TrialValue]], ld: _Loader) -> None:

@@ -110,6 +110,8 @@ class ConfigTable:
     """Keys other than those listed are accepted (``[mesh_sources]``: ``<name>`` keys)."""
     extra_examples: tuple[tuple[tuple[str, TomlValue], ...], ...] = ()
     """``[[estimators]]``: further tables the example file writes, as ``(key, value)`` pairs."""
+    commented: bool = False
+    """The example file shows the whole table commented out (it needs data of its own)."""
 
     def key(self, name: str) -> ConfigKey:
         """The key called ``name`` (``KeyError`` naming the known keys otherwise)."""
@@ -518,6 +520,42 @@ def reference() -> tuple[ConfigTable, ...]:
             open_keys=True,
         ),
         ConfigTable(
+            "published_assets",
+            "[published_assets]",
+            False,
+            "The published code's released assets read in their own layout "
+            "(`<root>/<Method>/meshes/obj_NNNNNN.obj` in metres, "
+            "`<root>/<Method>/pose_estimates/<Estimator>.csv`; `graspbench data fetch "
+            "published-assets` downloads them): every reconstruction method becomes a mesh "
+            "source of its name (converted once to mm in the cache), every CSV an estimator: "
+            "`<Estimator>` on `gt` from `GT/`, `<Estimator>-<Method>` on a reconstruction. The "
+            "ground truth stays `[mesh_sources] gt` (the release's `GT/meshes` are not read).",
+            (
+                ConfigKey(
+                    "root",
+                    "string (folder)",
+                    "The release's `assets/ycbv` folder (holds `GT/`, `BakedSDF/`, ...).",
+                    required=True,
+                    example="assets/ycbv",
+                ),
+                ConfigKey(
+                    "methods",
+                    "list of strings",
+                    "The method folders to read (`GT` for its estimates only).",
+                    absent="every method folder found",
+                    example=["GT", "BakedSDF"],
+                ),
+                ConfigKey(
+                    "estimators",
+                    "list of strings",
+                    "The estimators (CSV names without `.csv`) to read in each method.",
+                    absent="every CSV found",
+                    example=["FoundationPose", "MegaPose"],
+                ),
+            ),
+            commented=True,
+        ),
+        ConfigTable(
             "estimators",
             "[[estimators]]",
             False,
@@ -727,9 +765,11 @@ def example_toml() -> str:
             lines += ["", ""]
             status = "required" if table.required else "optional"
             lines += _comment(f"{table.header} ({status}). {table.meaning}")
-            lines.append(table.header)
+            lines.append(f"# {table.header}" if table.commented else table.header)
         for key in table.keys:
-            lines += _key_lines(key)
+            lines += _key_lines(
+                dataclasses.replace(key, commented=True) if table.commented else key
+            )
         for extra in table.extra_examples:
             lines += ["", table.header, *[f"{k} = {toml_value(v)}" for k, v in extra]]
     return "\n".join(lines) + "\n"

@@ -190,7 +190,9 @@ def test_the_minimal_example_loads_and_is_the_one_in_the_readme(folder: Path) ->
 
 
 @pytest.mark.parametrize(
-    "table", [t for t in reference() if not t.open_keys], ids=lambda t: t.name or "top"
+    "table",
+    [t for t in reference() if not t.open_keys and not t.commented],  # commented: own tests
+    ids=lambda t: t.name or "top",
 )
 def test_the_listed_keys_are_the_keys_load_config_accepts(folder: Path, table: ConfigTable) -> None:
     assert listed_keys(table) == accepted_keys(folder, table)
@@ -273,6 +275,8 @@ def test_the_documented_trial_ranges_are_the_ones_load_config_enforces(folder: P
 
 def test_every_required_key_is_refused_when_left_out(folder: Path) -> None:
     for table in reference():
+        if table.commented:  # not in the example (tests/test_published_assets.py)
+            continue
         for key in table.keys:
             if not key.required:
                 continue
@@ -314,6 +318,8 @@ def test_every_documented_default_is_the_one_load_config_applies(folder: Path) -
     assert minimal.trial_overrides == () and effective_trial_settings(minimal) == TrialSettings()
     checked = 0
     for table in reference():
+        if table.commented:  # not in the example (tests/test_published_assets.py)
+            continue
         for key in table.keys:
             if key.required or key.name.startswith("<"):
                 continue
