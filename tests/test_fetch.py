@@ -53,6 +53,8 @@ class ServerState:
     interrupt_requests: int = 0
     """... for this many requests (then serve normally)."""
     requests: list[dict] = field(default_factory=list)
+    headers: dict[str, dict[str, str]] = field(default_factory=dict)
+    """More response headers per path (a ``Link`` to the next page)."""
     lock: threading.Lock = field(default_factory=threading.Lock)
 
 
@@ -100,6 +102,8 @@ class _Handler(BaseHTTPRequestHandler):
             self.send_header("Accept-Ranges", "bytes")
         if status == 206:
             self.send_header("Content-Range", f"bytes {start}-{len(body) - 1}/{len(body)}")
+        for name, value in st.headers.get(self.path, {}).items():
+            self.send_header(name, value)
         self.end_headers()
         if interrupt:
             self.wfile.write(payload[: st.interrupt_after])

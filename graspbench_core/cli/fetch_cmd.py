@@ -1,4 +1,5 @@
-"""``graspbench data fetch ycbv-models|grippers``: download real data (see :mod:`..fetch`).
+"""``graspbench data fetch ycbv-models|grippers|published-assets``: download real data (see
+:mod:`..fetch` and :mod:`..fetch_published_assets`).
 
 Wired into the ``data`` group by :func:`register_fetch` (called with the ``data`` parser's
 subparsers).
@@ -15,6 +16,8 @@ from ..fetch import DEFAULT_URLS, FETCH_TARGETS, FetchError, FetchProgress, fetc
 
 __all__ = ["register_fetch"]
 
+PUBLISHED = "published-assets"
+
 
 def register_fetch(data_subparsers: argparse._SubParsersAction) -> None:
     """Add the ``fetch`` sub-subcommand to the ``data`` group's ``data_subparsers``."""
@@ -26,13 +29,16 @@ def register_fetch(data_subparsers: argparse._SubParsersAction) -> None:
             "it. ycbv-models: BOP's ycbv_models.zip; its models/ folder (the dataset's models; "
             "models_eval/ and models_fine/ are skipped) becomes OUT/ycbv/models/. grippers: the "
             "burg-toolkit repository archive (branch dev); burg_toolkit/gripper/assets/<name>/ "
-            "becomes OUT/<name>/ for the nine grippers. Interrupted downloads resume on the next "
+            "becomes OUT/<name>/ for the nine grippers. published-assets: the paper's release "
+            "(Hugging Face varunburde/perceptpick), its meshes/ and pose_estimates/ of every "
+            "method into OUT/ycbv/<Method>/ ([published_assets] root = OUT/ycbv), each file "
+            "verified against the Hub's digest. Interrupted downloads resume on the next "
             "call; extraction is atomic (no half-written folder on failure)."
         ),
         epilog=f"default URLs: ycbv-models {DEFAULT_URLS['ycbv-models']} ; "
         f"grippers {DEFAULT_URLS['grippers']}",
     )
-    p.add_argument("what", choices=FETCH_TARGETS, help="what to download")
+    p.add_argument("what", choices=(*FETCH_TARGETS, PUBLISHED), help="what to download")
     p.add_argument(
         "--out",
         required=True,
@@ -40,7 +46,26 @@ def register_fetch(data_subparsers: argparse._SubParsersAction) -> None:
         metavar="DIR",
         help="install folder (ycbv-models: DIR/ycbv/models; grippers: DIR/<gripper>)",
     )
-    p.add_argument("--url", default=None, help="archive URL (default: the official one)")
+    p.add_argument(
+        "--url",
+        default=None,
+        help="archive URL (default: the official one); published-assets: the Hub's base URL",
+    )
+    p.add_argument(
+        "--parts",
+        nargs="+",
+        default=None,
+        metavar="PART",
+        help="published-assets: the folders of each method to fetch (default: meshes "
+        "pose_estimates; also vhacd urdf)",
+    )
+    p.add_argument(
+        "--methods",
+        nargs="+",
+        default=None,
+        metavar="METHOD",
+        help="published-assets: the method folders to fetch (default: all, e.g. GT BakedSDF)",
+    )
     p.add_argument(
         "--sha256",
         default=None,
@@ -107,7 +132,39 @@ class _Bar:
             self.bar = None
 
 
+def _fetch_published(args: argparse.Namespace) -> int:
+    from ..fetch_published_assets import DEFAULT_BASE_URL, DEFAULT_PARTS, fetch_published_assets
+
+    base = args.url or DEFAULT_BASE_URL
+    print(f"graspbench data fetch {PUBLISHED}: {base} (varunburde/perceptpick)", flush=True)
+    bar = _Bar(enabled=not args.no_progress)
+    try:
+        result = fetch_published_assets(
+            args.out,
+            base_url=base,
+            parts=tuple(args.parts or DEFAULT_PARTS),
+            methods=args.methods,
+            progress=bar,
+            retries=args.retries,
+            timeout_s=args.timeout,
+        )
+    except (FetchError, ValueError, OSError) as exc:
+        bar._close()
+        print(f"graspbench data fetch: error: {exc}", file=sys.stderr)
+        return 1
+    bar._close()
+    print(
+        f"{len(result.downloaded)} file(s) downloaded, {len(result.reused)} already there "
+        f"({result.total_bytes / 1e6:.1f} MB in all, each verified against the Hub's digest)"
+    )
+    print(f"data is in {result.root}")
+    print(f'use it: [published_assets] root = "{result.root}" in an experiment file')
+    return 0
+
+
 def _fetch(args: argparse.Namespace) -> int:
+    if args.what == PUBLISHED:
+        return _fetch_published(args)
     url = args.url or DEFAULT_URLS[args.what]
     print(f"graspbench data fetch {args.what}: {url}", flush=True)
     bar = _Bar(enabled=not args.no_progress)
