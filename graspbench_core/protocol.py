@@ -119,18 +119,34 @@ def perturbed_poses(
 
 
 def robustness_trials(
-    grasps: GraspSet, ids: Sequence[int], *, shift_m: float, turn_deg: float
+    grasps: GraspSet,
+    ids: Sequence[int],
+    *,
+    shift_m: float,
+    turn_deg: float,
+    perturbation: int | None = None,
 ) -> list[TrialSpec]:
     """The library stage's knife-edge check: library successes ``ids`` run again at the
     canonical pose, each perturbed by :func:`perturbed_poses` (``stage="library"``; the trials
-    are not stored as rows). A grasp whose outcome is not ``success`` under one of them is
-    stored with ``robust = False`` (:func:`fragile_ids`)."""
+    are not stored as rows); ``perturbation``: only that one of them (an index into
+    :func:`perturbed_poses`' list). A grasp whose outcome is not ``success`` under one of them
+    is stored with ``robust = False`` (:func:`fragile_ids`)."""
     eye = np.eye(4)
-    return [
-        TrialSpec("library", int(i), "planning", eye, T, float(grasps.width_m[i]))
-        for i in ids
-        for T in perturbed_poses(grasps.T_o2g[i], shift_m=shift_m, turn_deg=turn_deg)
-    ]
+    out = []
+    for i in ids:
+        poses = perturbed_poses(grasps.T_o2g[i], shift_m=shift_m, turn_deg=turn_deg)
+        if perturbation is not None:
+            poses = poses[perturbation : perturbation + 1]
+        out += [
+            TrialSpec("library", int(i), "planning", eye, T, float(grasps.width_m[i]))
+            for T in poses
+        ]
+    return out
+
+
+def n_perturbations(*, shift_m: float, turn_deg: float) -> int:
+    """How many perturbations the knife-edge check runs per grasp (0, 1 or 2)."""
+    return int(shift_m > 0) + int(turn_deg > 0)
 
 
 def fragile_ids(plan: Sequence[TrialSpec], outcomes: Sequence[str]) -> frozenset[int]:

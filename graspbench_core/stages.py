@@ -46,6 +46,7 @@ from .protocol import (
     library_successes,
     library_trials,
     missed_row,
+    n_perturbations,
     robustness_trials,
     trial_row,
 )
@@ -168,12 +169,9 @@ def library_stage(
     _check_length(plan, results)
     ok = [t.grasp_id for t, r in zip(plan, results, strict=True) if _library_success(t, r)]
     check: list[TrialSpec] = []
+    check_results: list[Any] = []
     if check_robust:
-        check = robustness_trials(
-            grasps, ok, shift_m=settings.robust_shift_m, turn_deg=settings.robust_turn_deg
-        )
-    check_results = list(execute(check)) if check else []
-    _check_length(check, check_results)
+        check, check_results = _knife_edge_check(grasps, ok, execute, settings)
     return LibraryStage(
         plan=tuple(plan),
         results=tuple(results),
@@ -181,6 +179,29 @@ def library_stage(
         check_results=tuple(check_results),
         fragile=fragile_ids(check, [str(r.outcome) for r in check_results]),
     )
+
+
+def _knife_edge_check(
+    grasps: GraspSet, ok: Sequence[int], execute: Execute, settings: TrialSettings
+) -> tuple[list[TrialSpec], list[Any]]:
+    """The knife-edge check of the library successes ``ok``: each perturbation in turn, each
+    run only on the grasps every earlier one kept (a grasp that fails one is fragile whatever
+    the others say, so they are not run for it: the same fragile set as running them all)."""
+    shift, turn = settings.robust_shift_m, settings.robust_turn_deg
+    plan: list[TrialSpec] = []
+    results: list[Any] = []
+    kept = list(ok)
+    for k in range(n_perturbations(shift_m=shift, turn_deg=turn)):
+        this = robustness_trials(grasps, kept, shift_m=shift, turn_deg=turn, perturbation=k)
+        if not this:
+            break
+        out = list(execute(this))
+        _check_length(this, out)
+        plan += this
+        results += out
+        failed = fragile_ids(this, [str(r.outcome) for r in out])
+        kept = [i for i in kept if i not in failed]
+    return plan, results
 
 
 @dataclass(frozen=True)

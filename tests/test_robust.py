@@ -80,6 +80,33 @@ def test_robust_flags_are_deterministic(mug_franka) -> None:
     assert first and check_robustness(mesh, spec, grasps, ids) == first
 
 
+def test_the_turn_runs_only_where_the_shift_held_and_flags_the_same_grasps(mug_franka) -> None:
+    """The library stage runs the second perturbation only on the grasps the first kept: the
+    same knife-edge grasps as both perturbations on every success (check_robustness), fewer
+    trials."""
+    from graspbench_core.stages import library_stage, run_trials
+
+    mesh, spec, grasps = mug_franka
+    settings = TrialSettings()
+    lib = build_library(mesh, spec, grasps, check_robust=False)
+    everything = check_robustness(mesh, spec, grasps, lib.library_ids)
+
+    def execute(plan):
+        return run_trials(plan, spec, {"planning": mesh}, settings)
+
+    stage = library_stage(grasps, execute, settings)
+    assert stage.fragile == everything
+    n_ok = len(lib.library_ids)
+    shifted = stage.check_plan[:n_ok]
+    shift_failed = {
+        t.grasp_id
+        for t, r in zip(shifted, stage.check_results, strict=False)
+        if r.outcome != "success"
+    }
+    assert len(stage.check_plan) == 2 * n_ok - len(shift_failed)  # the turn: where it held
+    assert shift_failed, "expected a grasp the shift breaks among the mug's Franka library"
+
+
 def test_perturbation_sizes_are_settings_in_the_hash() -> None:
     base = TrialSettings()
     assert 0 < base.robust_shift_m < 1e-3 and 0 < base.robust_turn_deg < 1.0
