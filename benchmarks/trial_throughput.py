@@ -12,6 +12,13 @@ Prints trials per second per core for both, their ratio and the outcome agreemen
 and overall, plus the raw ``stepSimulation`` cost (time inside the physics steps) so the overhead
 over pure physics is visible. Targets: ratio >= 5x, agreement >= 97%.
 
+``--published`` also runs the published code's trial (``[trial] protocol = "published_code"``
+with its settings: spawned at the grasp pose, every phase at its full length, a fresh world per
+trial as it resets its simulation per grasp) on the same grasps and prints the fast trial's speed
+against it, per (object, gripper) pair, per gripper and overall (targets: >= 7x overall, every pair
+>= 4x); ``--collision-free`` samples the grasps with the sampler's collision checks (the grasps a
+timing comparison should use: a collision ends both protocols at once).
+
 ``--perturb-m D`` also runs the reference a second time with every grasp shifted by ``D`` metres
 along its closing axis (default 1 micrometre when given without a value) and prints how often the
 reference agrees with itself: the noise floor of the physics. A grasp whose reference outcome
@@ -44,10 +51,16 @@ from graspbench_core.grippers import GRIPPER_NAMES
 from graspbench_core.meshes import load_object_mesh
 from graspbench_core.physics_world import convex_decomposition
 from graspbench_core.trial import run_trial
-from graspbench_core.trial_settings import TrialSettings, reference_settings
+from graspbench_core.trial_settings import (
+    TrialSettings,
+    published_code_settings,
+    reference_settings,
+)
 
 TARGET_RATIO = 5.0
 TARGET_AGREEMENT = 0.97
+TARGET_PUBLISHED_RATIO = 7.0
+TARGET_PUBLISHED_PAIR_RATIO = 4.0
 TARGET_FLOOR_GAP = 0.01
 """Fast-vs-reference agreement within 1 point of the reference's own
 self-agreement under the shift, per gripper."""
@@ -56,9 +69,18 @@ FLOOR_COLUMNS = ("group", "n", "fast_vs_ref", "ref_vs_shifted_ref", "difference"
 """The columns of :func:`agreement_table`."""
 
 
-def run_pair(oid: int, name: str, n: int, grippers_dir: Path, perturb_m: float) -> dict[str, Any]:
-    """Both protocols (and the perturbed reference, if asked) on one (object, gripper) pair."""
-    pair = sample_pair(oid, name, n, grippers_dir)
+def run_pair(
+    oid: int,
+    name: str,
+    n: int,
+    grippers_dir: Path,
+    perturb_m: float,
+    published: bool = False,
+    collision_free: bool = False,
+) -> dict[str, Any]:
+    """Both protocols (and the perturbed reference, the published code's trial, if asked) on
+    one (object, gripper) pair."""
+    pair = sample_pair(oid, name, n, grippers_dir, collision_free=collision_free)
     if isinstance(pair, str):
         return {"obj": oid, "gripper": name, "skipped": pair}
     mesh, spec, grasps = pair
@@ -68,6 +90,8 @@ def run_pair(oid: int, name: str, n: int, grippers_dir: Path, perturb_m: float) 
     ]
     if perturb_m > 0:
         runs.append(("perturbed", reference_settings(), perturb_m))
+    if published:
+        runs.append(("published", published_code_settings(), 0.0))
     out: dict[str, Any] = {"obj": oid, "gripper": name, "n": len(grasps)}
     for label, settings, shift_m in runs:
         poses = grasps.T_o2g.copy()
@@ -104,6 +128,10 @@ def main() -> None:
         help="also run the reference with every grasp shifted this far (metres; default "
         f"{DEFAULT_PERTURB_M:g} when given without a value): the physics' noise floor",
     )
+    ap.add_argument("--published", action="store_true", help="also time the published code's trial")
+    ap.add_argument(
+        "--collision-free", action="store_true", help="sample collision-free grasps only"
+    )
     args = ap.parse_args()
 
     for oid in args.objects:  # the decompositions are cached once, not part of a trial
@@ -117,7 +145,16 @@ def main() -> None:
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
         futures = [
-            pool.submit(run_pair, oid, name, args.n, args.grippers_dir, args.perturb_m)
+            pool.submit(
+                run_pair,
+                oid,
+                name,
+                args.n,
+                args.grippers_dir,
+                args.perturb_m,
+                args.published,
+                args.collision_free,
+            )
             for oid, name in pairs
         ]
         for fut in futures:
@@ -139,8 +176,39 @@ def main() -> None:
                     a == b for a, b in zip(ref["outcomes"], r["perturbed"]["outcomes"], strict=True)
                 )
                 line += f"  ref vs perturbed ref {same / n:6.1%}"
+            if "published" in r:
+                line += f"  published {r['published']['wall'] / f['wall']:5.2f}x slower"
             print(f"{line}  fast outcomes {dict(fc)}", flush=True)
     report(results, args.perturb_m)
+    if args.published:
+        report_published(results)
+
+
+def report_published(results: list[dict[str, Any]]) -> None:
+    """The fast trial's speed against the published code's trial on the same grasps."""
+    done = [r for r in results if "skipped" not in r and "published" in r]
+    if not done:
+        return
+    print("\nfast trial vs the published code's trial (same grasps, wall time, one core each):")
+    walls: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
+    for r in done:
+        walls[r["gripper"]].update(
+            fast=r["fast"]["wall"], published=r["published"]["wall"], n=r["n"]
+        )
+    for name, w in walls.items():
+        print(
+            f"  {name:15s} n={w['n']:4d}  published {w['n'] / w['published']:6.2f} trials/s  "
+            f"ratio {w['published'] / w['fast']:5.2f}x"
+        )
+    fast = sum(r["fast"]["wall"] for r in done)
+    pub = sum(r["published"]["wall"] for r in done)
+    worst = min(done, key=lambda r: r["published"]["wall"] / r["fast"]["wall"])
+    worst_ratio = worst["published"]["wall"] / worst["fast"]["wall"]
+    print(
+        f"  all: {pub / fast:.2f}x (target >= {TARGET_PUBLISHED_RATIO:.0f}x); slowest pair "
+        f"obj {worst['obj']} {worst['gripper']}: {worst_ratio:.2f}x (target every pair >= "
+        f"{TARGET_PUBLISHED_PAIR_RATIO:.0f}x)"
+    )
 
 
 def agreement_table(results: list[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -86,15 +86,18 @@ def ycbv_mesh_path(obj_id: int) -> Path:
 
 
 def sample_pair(
-    obj_id: int, gripper: str, n: int, grippers_dir: Path
+    obj_id: int, gripper: str, n: int, grippers_dir: Path, *, collision_free: bool = False
 ) -> tuple[trimesh.Trimesh, GripperSpec, GraspSet] | str:
     """The object's mesh (metres), the gripper's spec and ``n`` antipodal grasps on it (seed 0,
-    the same grasps in every benchmark), or why there are none (e.g. the WSG 32's 32 mm jaws
-    on the cracker box)."""
+    the same grasps in every benchmark; ``collision_free``: the sampler's palm and finger checks
+    drop those inside the object), or why there are none (e.g. the WSG 32's 32 mm jaws on the
+    cracker box)."""
     mesh = load_object_mesh(ycbv_mesh_path(obj_id))
     spec = get_gripper(gripper, grippers_dir=grippers_dir)
     try:
-        grasps = sample_antipodal_grasps(mesh, spec, n_candidates=n, seed=0, mesh_units="m")
+        grasps = sample_antipodal_grasps(
+            mesh, spec, n_candidates=n, seed=0, mesh_units="m", collision_free=collision_free
+        )
     except ValueError as exc:
         return str(exc)
     return mesh, spec, grasps

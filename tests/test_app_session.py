@@ -356,6 +356,7 @@ def test_evaluate_all_runs_the_protocol_plan(data, pool) -> None:
         s.client.server.stop()
 
 
+@pytest.mark.slow  # a runner run and the inspector on the same real slice
 def test_runner_and_inspector_give_the_same_outcomes(tmp_path, pool, ycbv_dir, grippers_dir):
     """One instance both ways: the runner into a store, the inspector's Evaluate without one:
     the same candidates, the same per-grasp outcomes in every stage, the same S_gen and S_est."""

@@ -188,6 +188,7 @@ def test_settled_poses_are_at_rest_without_rolling_friction(demo: Path, proxies)
     assert len(drifts) >= 9
 
 
+@pytest.mark.slow  # surface sampling of every demo reconstruction
 def test_reconstructions_have_the_intended_chamfer(demo: Path, proxies) -> None:
     meta = json.loads((demo / METADATA_FILE).read_text())
     med = {}
