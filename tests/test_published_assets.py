@@ -131,3 +131,16 @@ def test_the_table_takes_the_documented_keys(tmp_path) -> None:
     assert table.commented and not table.required
     with pytest.raises(ConfigError, match=r"published_assets\.root"):
         load_config(_config(tmp_path, tmp_path / "nowhere"))
+
+
+def test_the_inspector_opens_such_an_experiment(tmp_path) -> None:
+    from app.model.data import InspectorData
+
+    ycbv = _write_release(tmp_path / "assets")
+    conditions = ("gt->gt", "gt->recon", "recon->recon")
+    cfg = load_config(_config(tmp_path, ycbv, conditions=conditions))
+    data = InspectorData.from_config(cfg)
+    assert not [p for p in data.problems if "Poisson" in p or "published" in p], data.problems
+    assert data.estimators == ["FoundationPose", "MegaPose-Poisson"]
+    assert sorted(data.conditions("MegaPose-Poisson")) == ["Poisson->Poisson", "gt->Poisson"]
+    assert data.mesh_sources() == ["gt", "Poisson"]
