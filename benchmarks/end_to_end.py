@@ -419,7 +419,7 @@ BUCKETS: tuple[tuple[str, str], ...] = (
     ("store_write", "store: write_task"),
     ("store_read", "store: reads, plan, done tasks"),
     ("store_compact", "store: compact"),
-    ("rest", "runner rest (dataset, planning, scheduling)"),
+    ("rest", "runner rest (dataset, config, store open, scheduling)"),
 )
 ONCE = ("vhacd", "gripper", "mesh", "planning")
 """Once per mesh, gripper (per worker for meshes and grippers) or run (planning: it grows with
