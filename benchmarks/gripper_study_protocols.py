@@ -133,7 +133,10 @@ def main() -> None:
     print()
     print("per object: the best gripper(s) under each protocol (* clearly ahead of the runner-up)")
     best = {name: best_grippers(rows).set_index("obj_id") for name, rows in rows_of.items()}
-    print(f"{'object':<8}" + "".join(f"{name:<36}" for name in best))
+    width = 2 + max(
+        len(f"{r.best}* ({r.best_s_gen:.2f})") for b in best.values() for r in b.itertuples()
+    )
+    print(f"{'object':<8}" + "".join(f"{name:<{width}}" for name in best))
     for obj in args.objects:
         line = f"{obj:<8}"
         for b in best.values():
@@ -142,7 +145,7 @@ def main() -> None:
                 cell = f"{r.best}{'*' if r.clear else ''} ({r.best_s_gen:.2f})"
             else:
                 cell = "-"
-            line += f"{cell:<36}"
+            line += f"{cell:<{width}}"
         print(line)
     same = [
         obj
