@@ -44,7 +44,7 @@ TOKEN_VARIABLE = "GRASPBENCH_RAY_RUN"
 """The environment variable whose value marks the processes of one run's Ray instance."""
 _SETTLE_S = 10.0
 """How long the watcher keeps looking for marked processes after the run ended (s)."""
-_POLL_S = 0.2
+_POLL_S = 0.5
 """How often the watcher looks for the run's new processes while the run lives (s)."""
 _QUIET_SCANS = 5
 """Scans in a row that find none of the run's processes before the watcher is done."""
@@ -141,8 +141,9 @@ def start_reaper(token: str, scratch: Path | None) -> subprocess.Popen[bytes]:
     death of this process."""
     env = {k: v for k, v in os.environ.items() if k != TOKEN_VARIABLE}
     # the file itself, not ``-m graspbench_core.ray_reaper``: the package's imports would take
-    # seconds on a loaded machine, seconds in which the run could die unwatched
-    args = [sys.executable, str(Path(__file__).resolve()), token]
+    # seconds on a loaded machine, seconds in which the run could die unwatched; isolated
+    # (``-I``), so this folder's modules (statistics.py, ...) cannot shadow the standard library
+    args = [sys.executable, "-I", str(Path(__file__).resolve()), token]
     if scratch is not None:
         args.append(str(scratch))
     return subprocess.Popen(
