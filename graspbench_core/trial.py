@@ -71,7 +71,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -525,15 +525,8 @@ class _Run:
         self.set_phase("lift")
         pb.setGravity(0, 0, s.gravity_m_s2, physicsClientId=self.c)
         self._settle(s.gravity_settle_s, watch_lost=True)
-        # smooth (smoothstep) lift profile at an average of lift_speed_m_s
-        n_lift = max(1, s.steps(s.lift_height_m / s.lift_speed_m_s))
         tracker = []
-        for i in range(1, n_lift + 1):
-            u = i / n_lift
-            T = T_w2g.copy()
-            T[2, 3] += s.lift_height_m * (3 * u * u - 2 * u * u * u)
-            g.move_mount(T, max_force_n=MOUNT_FORCE_N)
-            self.step()
+        for i in self.lift(T_w2g):
             self._maybe_lost(i)
             # the smoothstep's acceleration is largest at the start and decreases throughout:
             # the load on the grasp (gravity + acceleration) only falls from then on, to plain
@@ -611,19 +604,28 @@ class _Run:
         why = self.lost()
         if why:
             raise _TrialEnd("slipped", why.replace("during the lift", "in the gravity settle"))
-        n_lift = max(1, s.steps(s.lift_height_m / s.lift_speed_m_s))
-        for i in range(1, n_lift + 1):
-            u = i / n_lift
-            T = T_w2g.copy()
-            T[2, 3] += s.lift_height_m * (3 * u * u - 2 * u * u * u)
-            g.move_mount(T, max_force_n=MOUNT_FORCE_N)
-            self.step()
+        for _ in self.lift(T_w2g):
+            pass
         self.set_phase("hold")
         self._settle(s.hold_time_s)
         why = self.lost()
         if why:
             raise _TrialEnd("slipped", why)
         raise _TrialEnd("success", self.held("held through the lift"))
+
+    def lift(self, T_w2g: NDArray) -> Iterator[int]:
+        """The lift: the mount raised ``lift_height_m`` above the target ``T_w2g`` along a
+        smoothstep profile (an average of ``lift_speed_m_s``), one physics step per target;
+        yields each step's number (1, 2, ...) after it."""
+        s = self.s
+        n_lift = max(1, s.steps(s.lift_height_m / s.lift_speed_m_s))
+        for i in range(1, n_lift + 1):
+            u = i / n_lift
+            T = T_w2g.copy()
+            T[2, 3] += s.lift_height_m * (3 * u * u - 2 * u * u * u)
+            self.g.move_mount(T, max_force_n=MOUNT_FORCE_N)
+            self.step()
+            yield i
 
     def _maybe_lost(self, i: int) -> None:
         if self.fast and i % self.s.lost_check_every_steps == 0:

@@ -262,6 +262,19 @@ class TrialSettings:
             + self.hold_time_s
         )
 
+    @property
+    def max_steps(self) -> int:
+        """The physics steps of :attr:`max_sim_time_s`, phase by phase as the trial counts
+        them (what a full-length trial that ends with the hold simulates)."""
+        return (
+            self.steps(self.settle_before_close_s)
+            + self.steps(self.close_time_s)
+            + self.steps(self.settle_after_close_s)
+            + self.steps(self.gravity_settle_s)
+            + max(1, self.steps(self.lift_height_m / self.lift_speed_m_s))
+            + self.steps(self.hold_time_s)
+        )
+
 
 def reference_settings(settings: TrialSettings | None = None) -> TrialSettings:
     """The same settings with the full-length reference protocol."""

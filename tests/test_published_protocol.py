@@ -73,28 +73,12 @@ def test_an_experiment_file_naming_the_protocol_runs_with_its_settings(tmp_path,
 
 def test_the_jaws_open_by_the_published_rule(grippers_dir) -> None:
     spec = get_gripper("robotiq_2f_85", grippers_dir=grippers_dir)
-    box = trimesh.creation.box(extents=[0.04, 0.05, 0.08])
     full = spec.model_max_width_m
     run = _Run.__new__(_Run)  # only the opening rule: no world needed
     run.s, run.g = published_code_settings(), type("G", (), {"spec": spec})()
     assert run.open_width(0.04) == pytest.approx(PUBLISHED_OPEN_FACTOR * 0.04)
     assert run.open_width(0.001) == pytest.approx(PUBLISHED_OPEN_MIN_FRACTION * full)
     assert run.open_width(2 * full) == pytest.approx(full)
-    assert box.is_watertight
-
-
-def _steps(s: TrialSettings) -> int:
-    return sum(
-        s.steps(x)
-        for x in (
-            s.settle_before_close_s,
-            s.close_time_s,
-            s.settle_after_close_s,
-            s.gravity_settle_s,
-            s.lift_height_m / s.lift_speed_m_s,
-            s.hold_time_s,
-        )
-    )
 
 
 def test_a_centred_grasp_runs_every_phase_for_its_full_length(grippers_dir) -> None:
@@ -105,7 +89,7 @@ def test_a_centred_grasp_runs_every_phase_for_its_full_length(grippers_dir) -> N
     r = run_trial(spec, box, np.eye(4), grasp, 0.04, settings=s, record=True)
     assert r.outcome == "success", r
     assert r.protocol == "published_code" and r.phase == "hold"
-    assert r.n_steps == _steps(s)
+    assert r.n_steps == s.max_steps
     assert r.recording is not None
     assert list(dict.fromkeys(r.recording.phase)) == ["spawn", "approach", "close", "lift", "hold"]
     # spawned at the grasp pose: the first recorded TCP pose is the target

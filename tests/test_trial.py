@@ -66,19 +66,8 @@ def test_reference_protocol_agrees_on_centred_grasp(grippers_dir):
     ref = run_trial(spec, box, np.eye(4), _top_grasp(), 0.05, settings=reference_settings())
     assert fast.outcome == ref.outcome == "success"
     s = TrialSettings()
-    full = sum(
-        s.steps(x)
-        for x in (
-            s.settle_before_close_s,
-            s.close_time_s,
-            s.settle_after_close_s,
-            s.gravity_settle_s,
-            s.lift_height_m / s.lift_speed_m_s,
-            s.hold_time_s,
-        )
-    )
-    assert ref.n_steps == full and ref.phase == "hold"
-    assert fast.n_steps < full / 3
+    assert ref.n_steps == s.max_steps and ref.phase == "hold"
+    assert fast.n_steps < s.max_steps / 3
     # the inspector's progress bar runs to the longest a trial can simulate: the reference's
     assert ref.sim_time_s == pytest.approx(s.max_sim_time_s, abs=s.time_step_s)
 
