@@ -9,14 +9,16 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from ..fetch import DEFAULT_URLS, FETCH_TARGETS, FetchError, FetchProgress, fetch
 
 __all__ = ["register_fetch"]
 
 PUBLISHED = "published-assets"
+T = TypeVar("T")
 
 
 def register_fetch(data_subparsers: argparse._SubParsersAction) -> None:
@@ -132,14 +134,26 @@ class _Bar:
             self.bar = None
 
 
+def _with_progress(args: argparse.Namespace, call: Callable[[_Bar], T]) -> T | None:
+    """``call(bar)`` with a progress bar; None after printing why it failed."""
+    bar = _Bar(enabled=not args.no_progress)
+    try:
+        return call(bar)
+    except (FetchError, ValueError, OSError) as exc:
+        print(f"graspbench data fetch: error: {exc}", file=sys.stderr)
+        return None
+    finally:
+        bar._close()
+
+
 def _fetch_published(args: argparse.Namespace) -> int:
     from ..fetch_published_assets import DEFAULT_BASE_URL, DEFAULT_PARTS, fetch_published_assets
 
     base = args.url or DEFAULT_BASE_URL
     print(f"graspbench data fetch {PUBLISHED}: {base} (varunburde/perceptpick)", flush=True)
-    bar = _Bar(enabled=not args.no_progress)
-    try:
-        result = fetch_published_assets(
+    result = _with_progress(
+        args,
+        lambda bar: fetch_published_assets(
             args.out,
             base_url=base,
             parts=tuple(args.parts or DEFAULT_PARTS),
@@ -147,12 +161,10 @@ def _fetch_published(args: argparse.Namespace) -> int:
             progress=bar,
             retries=args.retries,
             timeout_s=args.timeout,
-        )
-    except (FetchError, ValueError, OSError) as exc:
-        bar._close()
-        print(f"graspbench data fetch: error: {exc}", file=sys.stderr)
+        ),
+    )
+    if result is None:
         return 1
-    bar._close()
     print(
         f"{len(result.downloaded)} file(s) downloaded, {len(result.reused)} already there "
         f"({result.total_bytes / 1e6:.1f} MB in all, each verified against the Hub's digest)"
@@ -167,9 +179,9 @@ def _fetch(args: argparse.Namespace) -> int:
         return _fetch_published(args)
     url = args.url or DEFAULT_URLS[args.what]
     print(f"graspbench data fetch {args.what}: {url}", flush=True)
-    bar = _Bar(enabled=not args.no_progress)
-    try:
-        result = fetch(
+    result = _with_progress(
+        args,
+        lambda bar: fetch(
             args.what,
             args.out,
             url=args.url,
@@ -180,12 +192,10 @@ def _fetch(args: argparse.Namespace) -> int:
             progress=bar,
             retries=args.retries,
             timeout_s=args.timeout,
-        )
-    except (FetchError, ValueError, OSError) as exc:
-        bar._close()
-        print(f"graspbench data fetch: error: {exc}", file=sys.stderr)
+        ),
+    )
+    if result is None:
         return 1
-    bar._close()
     if result.reused:
         print(f"already present (fetched earlier from {result.url}): {result.root}")
     else:
