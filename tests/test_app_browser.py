@@ -1094,15 +1094,13 @@ def test_the_demo_charts_fill_from_the_background_results(demo_server, browser, 
         note = page.get_by_text(re.compile(r"demo results: (complete|computing|the background)"))
         note.first.wait_for(timeout=60_000)  # how far along, or done
         page.get_by_text("demo results: complete", exact=False).first.wait_for(timeout=480_000)
-        # a panel over >= 3 points: its rho, or why there is none (one side constant: every
-        # instance of the page's gripper with the same S_est)
-        full = re.compile(r"ρ (?:= -?\d\.\d\d \(n=(\d+)\)|undefined \(n=(\d+), one side)")
+        full = re.compile(r"ρ = -?\d\.\d\d \(n=(\d+)\)")
         titles: list[str] = []
 
         def six_full_panels() -> bool:
             texts = page.locator(".js-plotly-plot").first.inner_text()
             titles[:] = [t for t in texts.splitlines() if "ρ" in t]
-            ns = [int(a or b) for a, b in full.findall(texts)]
+            ns = [int(n) for n in full.findall(texts)]
             return len(ns) >= 6 and min(ns) >= 3
 
         try:
